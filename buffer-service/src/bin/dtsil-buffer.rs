@@ -1,0 +1,195 @@
+//! `dtsil-buffer`: the trajectory buffer as a service (`serve`), offline (`ingest`), and a
+//! loader that streams recorded episodes into a running service (`send`).
+
+use buffer_service::buffer::TrajectoryBuffer;
+use buffer_service::core::BufferCore;
+use buffer_service::{jsonl, report, sampling, service};
+use clap::{Parser, Subcommand};
+use protocol::config::ExperimentConfig;
+use protocol::services::{self, Endpoint};
+use protocol::{Embedding, RunId, cli};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "dtsil-buffer",
+    version,
+    about = "The DTSIL trajectory buffer: embedding → best trajectory, visit counts, demonstrations"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args)]
+struct ConfigArgs {
+    /// Experiment config (TOML); its [buffer] section applies.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a config value, e.g. --set buffer.top_fraction=0.02 (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
+impl ConfigArgs {
+    fn load(&self) -> Result<ExperimentConfig, String> {
+        ExperimentConfig::load_with(self.config.as_deref(), &self.overrides)
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the buffer service of a run until Ctrl-C / SIGTERM.
+    Serve {
+        /// Run id: the services' prefix (two runs never see each other).
+        #[arg(long)]
+        run: RunId,
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Where the episode log and snapshots live [default: runs/RUN/buffer].
+        #[arg(long)]
+        data_dir: Option<PathBuf>,
+    },
+    /// Load episodes from a JSON-lines file and print the buffer's statistics.
+    Ingest {
+        /// One episode per line: {"embeddings": [[..],..], "actions": [..], "rewards": [..]}.
+        file: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Also print every entry.
+        #[arg(long)]
+        entries: bool,
+        /// Also draw N exploration samples (Alg. 3) and print the count per embedding.
+        #[arg(long, value_name = "N")]
+        sample: Option<u64>,
+        /// Seed of the samples.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Send the episodes of a JSON-lines file to a running buffer service.
+    Send {
+        file: PathBuf,
+        #[arg(long)]
+        run: RunId,
+        /// Give up on an episode nobody takes within this many seconds.
+        #[arg(long, default_value_t = 30.0)]
+        timeout_s: f64,
+    },
+    /// Remove what a stopped run left in shared memory (after a crash, or at the end).
+    Cleanup {
+        #[arg(long)]
+        run: RunId,
+    },
+}
+
+fn main() -> ExitCode {
+    cli::init_logging();
+    let cli = Cli::parse();
+    cli::run_main(|| match cli.command {
+        Command::Serve {
+            run,
+            config,
+            data_dir,
+        } => {
+            let config = config.load()?;
+            let data_dir =
+                data_dir.unwrap_or_else(|| Path::new("runs").join(run.as_str()).join("buffer"));
+            service::serve(&run, config.buffer, &data_dir)
+        }
+        Command::Ingest {
+            file,
+            config,
+            json,
+            entries,
+            sample,
+            seed,
+        } => ingest(&file, config.load()?, json, entries, sample, seed),
+        Command::Send {
+            file,
+            run,
+            timeout_s,
+        } => send(&file, &run, Duration::from_secs_f64(timeout_s)),
+        Command::Cleanup { run } => {
+            let removed = services::clean_up_run(&run).map_err(|e| e.to_string())?;
+            println!("run '{run}': removed the resources of {removed} dead process(es)");
+            Ok(())
+        }
+    })
+}
+
+fn ingest(
+    file: &Path,
+    config: ExperimentConfig,
+    json: bool,
+    with_entries: bool,
+    sample: Option<u64>,
+    seed: u64,
+) -> Result<(), String> {
+    let mut core = BufferCore::new(TrajectoryBuffer::new(), config.buffer);
+    for episode in jsonl::read_file(file)? {
+        core.buffer.update(&episode);
+    }
+    let stats = core.stats();
+    let mut entries: Vec<_> = core.buffer.entries().iter().map(|e| e.info()).collect();
+    entries.sort_by(|a, b| a.embedding.cmp(&b.embedding));
+    let samples = sample.map(|n| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut counts: BTreeMap<Embedding, u64> = BTreeMap::new();
+        for _ in 0..n {
+            if let Some(i) = sampling::sample_exploration(&core.buffer, &mut rng) {
+                *counts.entry(core.buffer.entries()[i].embedding).or_default() += 1;
+            }
+        }
+        counts
+    });
+    if json {
+        let mut out = json!({ "stats": stats });
+        if with_entries {
+            out["entries"] = json!(entries);
+        }
+        if let Some(counts) = &samples {
+            out["samples"] = counts
+                .iter()
+                .map(|(e, c)| json!({"embedding": e, "count": c}))
+                .collect();
+        }
+        println!("{out}");
+    } else {
+        print!("{}", report::stats_text(&stats));
+        if with_entries {
+            print!("\n{}", report::entries_text(&entries));
+        }
+        if let Some(counts) = &samples {
+            println!("\n{:<28} {:>10}", "embedding", "samples");
+            for (e, c) in counts {
+                println!("{:<28} {c:>10}", e.to_string());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn send(file: &Path, run: &RunId, timeout: Duration) -> Result<(), String> {
+    let episodes = jsonl::read_file(file)?;
+    let endpoint = Endpoint::join(run, "buffer-send").map_err(|e| e.to_string())?;
+    let mut sender = endpoint.episode_sender().map_err(|e| e.to_string())?;
+    for (i, episode) in episodes.iter().enumerate() {
+        sender
+            .send(episode, timeout)
+            .map_err(|e| format!("episode {} of {}: {e}", i + 1, episodes.len()))?;
+    }
+    sender
+        .flush(timeout)
+        .map_err(|e| format!("waiting for the buffer to take the episodes: {e}"))?;
+    tracing::info!("sent {} episodes to run '{run}'", episodes.len());
+    Ok(())
+}

@@ -1,0 +1,144 @@
+//! The buffer with its configuration: takes episodes, answers requests, reports statistics.
+//! Used both by the live service and by the offline `ingest` command, so both say the same.
+
+use crate::buffer::TrajectoryBuffer;
+use crate::sampling;
+use protocol::config::BufferConfig;
+use protocol::{
+    BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::{BTreeMap, HashMap};
+
+/// The most windows one SL request may ask for.
+pub const MAX_SL_BATCH: u32 = 4096;
+
+pub struct BufferCore {
+    pub buffer: TrajectoryBuffer,
+    pub config: BufferConfig,
+    rejected: BTreeMap<Rejection, u64>,
+    /// Ingested episodes not yet fsync'd (kept up to date by the service).
+    pub unsynced: u64,
+    /// Messages taken per episode sender, for their flushes.
+    received: HashMap<u128, u64>,
+}
+
+impl BufferCore {
+    pub fn new(buffer: TrajectoryBuffer, config: BufferConfig) -> Self {
+        Self {
+            buffer,
+            config,
+            rejected: BTreeMap::new(),
+            unsynced: 0,
+            received: HashMap::new(),
+        }
+    }
+
+    /// Counts a message taken from `sender`, whatever becomes of it.
+    pub fn note_received(&mut self, sender: u128) {
+        *self.received.entry(sender).or_default() += 1;
+    }
+
+    /// Checks an episode against the run (one embedding dimension, finite numbers).
+    pub fn check(&self, episode: &Episode) -> Result<(), Rejection> {
+        episode.validate(self.buffer.embedding_dim())
+    }
+
+    /// Counts a dropped message, with a log line for the first few of each kind (garbage
+    /// can come fast; the log must not drown in it).
+    pub fn reject(&mut self, why: Rejection) {
+        let count = self.rejected.entry(why).or_default();
+        *count += 1;
+        if *count <= 10 || count.is_power_of_two() {
+            tracing::warn!("dropped a message: {why} ({count} so far)");
+        }
+    }
+
+    pub fn rejected_total(&self) -> u64 {
+        self.rejected.values().sum()
+    }
+
+    pub fn stats(&self) -> Stats {
+        let b = &self.buffer;
+        let p = sampling::imitation_probability(b, &self.config);
+        let recent = b.recent_means();
+        Stats {
+            entries: b.len() as u64,
+            total_visits: b.total_visits(),
+            episodes: b.episodes_ingested(),
+            steps: b.steps_ingested(),
+            episodes_held: b.episodes_held() as u64,
+            best: b.best(),
+            avg_return_last40: recent.map(|r| r.0),
+            imitation_success_last40: recent.map(|r| r.1),
+            bytes_held: b.bytes_held(),
+            durable_episodes: b.episodes_ingested() - self.unsynced,
+            mode: if p >= 0.5 {
+                DemoMode::Imitate
+            } else {
+                DemoMode::Explore
+            },
+            imitation_probability: p,
+            embedding_dim: b.embedding_dim().map(|d| d as u32),
+            rejected: self
+                .rejected
+                .iter()
+                .map(|(r, n)| (r.name().to_owned(), *n))
+                .collect(),
+        }
+    }
+
+    /// Answers one request.
+    pub fn answer(&self, request: &BufferRequest) -> BufferResponse {
+        let b = &self.buffer;
+        match request {
+            BufferRequest::Demo { seed } => BufferResponse::Demo(sampling::sample_demo(
+                b,
+                &self.config,
+                &mut ChaCha8Rng::seed_from_u64(*seed),
+            )),
+            BufferRequest::SlBatch {
+                seed,
+                batch,
+                window,
+                lookahead,
+            } => BufferResponse::SlBatch(sampling::sl_batch(
+                b,
+                &self.config,
+                (*batch).min(MAX_SL_BATCH) as usize,
+                *window as usize,
+                *lookahead as usize,
+                &mut ChaCha8Rng::seed_from_u64(*seed),
+            )),
+            BufferRequest::Stats => BufferResponse::Stats(self.stats()),
+            BufferRequest::Top { n } => BufferResponse::Top(
+                b.ranking()
+                    .iter()
+                    .take(*n as usize)
+                    .map(|i| b.entries()[i].info())
+                    .collect(),
+            ),
+            BufferRequest::Entry { embedding } => BufferResponse::Entry(b.detail(embedding)),
+            BufferRequest::VisitCounts { embeddings } => {
+                BufferResponse::VisitCounts(embeddings.iter().map(|e| b.visit_count(e)).collect())
+            }
+            BufferRequest::Received { sender } => {
+                BufferResponse::Received(self.received.get(sender).copied().unwrap_or(0))
+            }
+        }
+    }
+
+    /// Answers request bytes with response bytes; undecodable requests get an error answer
+    /// (and are counted), never a crash.
+    pub fn answer_bytes(&mut self, bytes: &[u8]) -> Vec<u8> {
+        let response = match codec::decode::<BufferRequest>(bytes) {
+            Ok(request) => self.answer(&request),
+            Err(why) => {
+                self.reject(why);
+                BufferResponse::Error(format!("request rejected: {why}"))
+            }
+        };
+        codec::encode(&response)
+    }
+}

@@ -1,0 +1,355 @@
+//! Durability: an append-only log of accepted episodes (length-prefixed postcard with a
+//! CRC32 per record, fsync'd in groups) plus periodic snapshots of the whole buffer, written
+//! to a temporary file and renamed. A restart loads the snapshot and replays the log after
+//! it; a torn or corrupt tail is reported, saved aside and cut, never silently accepted.
+
+use crate::buffer::{BufferState, TrajectoryBuffer};
+use protocol::Episode;
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File, OpenOptions};
+use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+const LOG_MAGIC: &[u8; 8] = b"DTSILLOG";
+const SNAPSHOT_MAGIC: &[u8; 8] = b"DTSILSNP";
+/// Version of the on-disk formats (bumped with `protocol::PROTOCOL_VERSION` changes that
+/// alter `Episode` or `BufferState`).
+const FORMAT_VERSION: u32 = 1;
+const LOG_HEADER_LEN: u64 = 12;
+/// A record longer than this is damage, not an episode.
+const MAX_RECORD_LEN: u32 = 256 << 20;
+
+pub const LOG_FILE: &str = "episodes.log";
+pub const SNAPSHOT_FILE: &str = "snapshot.bin";
+
+/// A failure that stops the service: a one-line message naming the file and the fix.
+#[derive(Debug)]
+pub struct StoreError(pub String);
+
+impl std::fmt::Display for StoreError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for StoreError {}
+
+fn io_error(path: &Path, what: &str) -> impl FnOnce(io::Error) -> StoreError {
+    let path = path.display().to_string();
+    let what = what.to_owned();
+    move |e| StoreError(format!("{what} {path}: {e}"))
+}
+
+/// What a restart found.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Recovery {
+    pub snapshot_episodes: u64,
+    pub log_episodes: u64,
+    /// Bytes cut from a torn or corrupt log tail (saved to `cut_file`).
+    pub cut_bytes: u64,
+    pub cut_reason: Option<String>,
+    pub cut_file: Option<PathBuf>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    /// The log length this snapshot includes; records after it are replayed.
+    log_offset: u64,
+    state: BufferState,
+}
+
+/// The buffer's files in one directory.
+pub struct Store {
+    dir: PathBuf,
+    log: File,
+    log_len: u64,
+    synced_len: u64,
+    unsynced_records: u64,
+}
+
+impl Store {
+    /// Opens (or creates) the store in `dir` and restores the buffer it holds.
+    pub fn open(dir: &Path) -> Result<(Self, TrajectoryBuffer, Recovery), StoreError> {
+        fs::create_dir_all(dir).map_err(io_error(dir, "cannot create data directory"))?;
+        let mut recovery = Recovery::default();
+        let snapshot_path = dir.join(SNAPSHOT_FILE);
+        let (log_offset, state) = if snapshot_path.exists() {
+            let snapshot = read_snapshot(&snapshot_path)?;
+            recovery.snapshot_episodes = snapshot.state.episodes_ingested;
+            (snapshot.log_offset, snapshot.state)
+        } else {
+            (LOG_HEADER_LEN, BufferState::default())
+        };
+        let mut buffer = TrajectoryBuffer::from_state(state);
+
+        let log_path = dir.join(LOG_FILE);
+        let mut log = OpenOptions::new()
+            .read(true)
+            .append(true)
+            .create(true)
+            .open(&log_path)
+            .map_err(io_error(&log_path, "cannot open episode log"))?;
+        let mut bytes = Vec::new();
+        log.read_to_end(&mut bytes)
+            .map_err(io_error(&log_path, "cannot read episode log"))?;
+        if bytes.is_empty() {
+            let mut header = LOG_MAGIC.to_vec();
+            header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+            log.write_all(&header)
+                .and_then(|_| log.sync_all())
+                .map_err(io_error(&log_path, "cannot write episode log"))?;
+            bytes = header;
+        }
+        check_log_header(&log_path, &bytes)?;
+        if log_offset > bytes.len() as u64 {
+            return Err(StoreError(format!(
+                "{} covers {log_offset} bytes of {} but the log has only {}: the log was cut by hand; restore it, or move both files away to start empty",
+                snapshot_path.display(),
+                log_path.display(),
+                bytes.len()
+            )));
+        }
+
+        let mut offset = log_offset as usize;
+        while offset < bytes.len() {
+            match read_record(&bytes[offset..]) {
+                Ok((episode, used)) => {
+                    buffer.update(&episode);
+                    recovery.log_episodes += 1;
+                    offset += used;
+                }
+                Err(reason) => {
+                    let cut = &bytes[offset..];
+                    let cut_path = dir.join(format!("{LOG_FILE}.cut-at-{offset}"));
+                    fs::write(&cut_path, cut)
+                        .map_err(io_error(&cut_path, "cannot save the cut log tail to"))?;
+                    log.set_len(offset as u64)
+                        .and_then(|_| log.sync_all())
+                        .map_err(io_error(&log_path, "cannot cut the log tail of"))?;
+                    tracing::warn!(
+                        "episode log {}: {reason} at byte {offset}; cut {} bytes (saved to {})",
+                        log_path.display(),
+                        cut.len(),
+                        cut_path.display()
+                    );
+                    recovery.cut_bytes = cut.len() as u64;
+                    recovery.cut_reason = Some(reason);
+                    recovery.cut_file = Some(cut_path);
+                    break;
+                }
+            }
+        }
+        log.seek(SeekFrom::End(0))
+            .map_err(io_error(&log_path, "cannot seek in episode log"))?;
+        let store = Self {
+            dir: dir.to_owned(),
+            log,
+            log_len: offset as u64,
+            synced_len: offset as u64,
+            unsynced_records: 0,
+        };
+        Ok((store, buffer, recovery))
+    }
+
+    /// Appends one accepted episode, given as its postcard encoding. Durable after `sync`.
+    pub fn append(&mut self, episode_postcard: &[u8]) -> Result<(), StoreError> {
+        let mut record = Vec::with_capacity(episode_postcard.len() + 8);
+        record.extend_from_slice(&(episode_postcard.len() as u32).to_le_bytes());
+        record.extend_from_slice(&crc32fast::hash(episode_postcard).to_le_bytes());
+        record.extend_from_slice(episode_postcard);
+        self.log
+            .write_all(&record)
+            .map_err(io_error(&self.dir.join(LOG_FILE), "cannot append to"))?;
+        self.log_len += record.len() as u64;
+        self.unsynced_records += 1;
+        Ok(())
+    }
+
+    /// Records appended since the last sync.
+    pub fn unsynced(&self) -> u64 {
+        self.unsynced_records
+    }
+
+    /// Makes every appended record durable (one fsync for the whole group).
+    pub fn sync(&mut self) -> Result<(), StoreError> {
+        if self.synced_len != self.log_len {
+            self.log
+                .sync_data()
+                .map_err(io_error(&self.dir.join(LOG_FILE), "cannot fsync"))?;
+            self.synced_len = self.log_len;
+            self.unsynced_records = 0;
+        }
+        Ok(())
+    }
+
+    /// Writes a snapshot of `buffer` (which must hold exactly the logged episodes).
+    pub fn snapshot(&mut self, buffer: &TrajectoryBuffer) -> Result<(), StoreError> {
+        self.sync()?;
+        let body = postcard::to_stdvec(&Snapshot {
+            log_offset: self.log_len,
+            state: buffer.state().clone(),
+        })
+        .map_err(|e| StoreError(format!("cannot encode a snapshot: {e}")))?;
+        let mut file_bytes = SNAPSHOT_MAGIC.to_vec();
+        file_bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        file_bytes.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+        file_bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        file_bytes.extend_from_slice(&body);
+        let tmp = self.dir.join(format!("{SNAPSHOT_FILE}.tmp"));
+        let path = self.dir.join(SNAPSHOT_FILE);
+        let write = || -> io::Result<()> {
+            let mut f = File::create(&tmp)?;
+            f.write_all(&file_bytes)?;
+            f.sync_all()?;
+            fs::rename(&tmp, &path)?;
+            File::open(&self.dir)?.sync_all()
+        };
+        write().map_err(io_error(&path, "cannot write snapshot"))
+    }
+}
+
+fn check_log_header(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    if bytes.len() < LOG_HEADER_LEN as usize || &bytes[..8] != LOG_MAGIC {
+        return Err(StoreError(format!(
+            "{} is not a dtsil episode log (bad header): point --data-dir at the run's buffer directory, or move the file away to start empty",
+            path.display()
+        )));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(StoreError(format!(
+            "{} has format version {version}, this build reads {FORMAT_VERSION}: use the dtsil-buffer that wrote it",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// One record: (episode, bytes used), or why the bytes are not a whole, intact record.
+fn read_record(bytes: &[u8]) -> Result<(Episode, usize), String> {
+    if bytes.len() < 8 {
+        return Err(format!("torn record header ({} bytes)", bytes.len()));
+    }
+    let len = u32::from_le_bytes(bytes[..4].try_into().expect("4 bytes"));
+    let crc = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes"));
+    if len > MAX_RECORD_LEN {
+        return Err(format!("implausible record length {len}"));
+    }
+    let end = 8 + len as usize;
+    if bytes.len() < end {
+        return Err(format!(
+            "torn record ({} of {} bytes)",
+            bytes.len() - 8,
+            len
+        ));
+    }
+    let body = &bytes[8..end];
+    if crc32fast::hash(body) != crc {
+        return Err("record checksum mismatch".into());
+    }
+    let episode: Episode =
+        postcard::from_bytes(body).map_err(|e| format!("undecodable record ({e})"))?;
+    Ok((episode, end))
+}
+
+fn read_snapshot(path: &Path) -> Result<Snapshot, StoreError> {
+    let corrupt = |why: &str| {
+        StoreError(format!(
+            "snapshot {} is corrupt ({why}): move it away and restart; the buffer is then rebuilt from {LOG_FILE}",
+            path.display()
+        ))
+    };
+    let bytes = fs::read(path).map_err(io_error(path, "cannot read snapshot"))?;
+    if bytes.len() < 24 || &bytes[..8] != SNAPSHOT_MAGIC {
+        return Err(corrupt("bad header"));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(corrupt(&format!("format version {version}, expected {FORMAT_VERSION}")));
+    }
+    let crc = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
+    let len = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
+    let body = &bytes[24..];
+    if body.len() as u64 != len {
+        return Err(corrupt("truncated"));
+    }
+    if crc32fast::hash(body) != crc {
+        return Err(corrupt("checksum mismatch"));
+    }
+    postcard::from_bytes(body).map_err(|_| corrupt("undecodable"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::buffer::tests::episode;
+
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("dtsil-store-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        dir
+    }
+
+    fn append(store: &mut Store, buffer: &mut TrajectoryBuffer, ep: &Episode) {
+        store.append(&postcard::to_stdvec(ep).unwrap()).unwrap();
+        buffer.update(ep);
+    }
+
+    #[test]
+    fn restores_snapshot_plus_log_tail() {
+        let dir = temp_dir("restore");
+        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(1, 0.0), (2, 1.0)]));
+        store.snapshot(&buffer).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(2, 0.0), (3, 5.0)]));
+        store.sync().unwrap();
+        drop(store);
+        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        assert_eq!(recovery.snapshot_episodes, 1);
+        assert_eq!(recovery.log_episodes, 1);
+        assert_eq!(restored.state(), buffer.state());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn cuts_a_torn_tail_and_keeps_it_aside() {
+        let dir = temp_dir("torn");
+        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(1, 0.0)]));
+        append(&mut store, &mut buffer, &episode(0, &[(2, 0.0)]));
+        store.sync().unwrap();
+        drop(store);
+        let log = dir.join(LOG_FILE);
+        let len = fs::metadata(&log).unwrap().len();
+        OpenOptions::new().write(true).open(&log).unwrap().set_len(len - 3).unwrap();
+        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        assert_eq!(restored.episodes_ingested(), 1);
+        assert!(recovery.cut_reason.unwrap().contains("torn"));
+        assert_eq!(fs::read(recovery.cut_file.unwrap()).unwrap().len() as u64, recovery.cut_bytes);
+        // The cut is permanent: the next start finds a clean log.
+        let (_, again, recovery) = Store::open(&dir).unwrap();
+        assert_eq!(again.episodes_ingested(), 1);
+        assert_eq!(recovery.cut_bytes, 0);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_corrupt_snapshot_is_an_error_naming_the_fix() {
+        let dir = temp_dir("corrupt");
+        let (mut store, buffer, _) = Store::open(&dir).unwrap();
+        store.snapshot(&buffer).unwrap();
+        drop(store);
+        let snap = dir.join(SNAPSHOT_FILE);
+        let mut bytes = fs::read(&snap).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0xff;
+        fs::write(&snap, bytes).unwrap();
+        let err = Store::open(&dir).err().unwrap().to_string();
+        assert!(err.contains("corrupt") && err.contains("move it away"), "{err}");
+        fs::write(dir.join(LOG_FILE), b"not a log at all").unwrap();
+        fs::remove_file(&snap).unwrap();
+        let err = Store::open(&dir).err().unwrap().to_string();
+        assert!(err.contains("not a dtsil episode log"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,268 @@
+//! Alg. 3 (SampleDemo), its switch between exploration and imitation (Table 2's threshold or
+//! Appendix I's schedule), and the trajectory windows for Eq. 3's supervised loss.
+
+use crate::buffer::TrajectoryBuffer;
+use protocol::config::{BufferConfig, SwitchRule};
+use protocol::{Demo, DemoMode, SlWindow};
+use rand::{Rng, RngExt};
+
+/// The probability that the next demonstration is an imitation one.
+pub fn imitation_probability(buffer: &TrajectoryBuffer, config: &BufferConfig) -> f64 {
+    match config.switch {
+        SwitchRule::Threshold => match buffer.best() {
+            Some(best) if best.ret >= config.satisfactory_return => 1.0,
+            _ => 0.0,
+        },
+        // Appendix I: p = x_current / x_total.
+        SwitchRule::Steps => (buffer.steps_ingested() as f64 / config.total_steps as f64).min(1.0),
+    }
+}
+
+/// Draws the mode of the next demonstration.
+pub fn draw_mode(buffer: &TrajectoryBuffer, config: &BufferConfig, rng: &mut impl Rng) -> DemoMode {
+    let p = imitation_probability(buffer, config);
+    // p = 0 and p = 1 decide without a draw, so the threshold rule consumes no randomness.
+    let imitate = p >= 1.0 || (p > 0.0 && rng.random::<f64>() < p);
+    if imitate {
+        DemoMode::Imitate
+    } else {
+        DemoMode::Explore
+    }
+}
+
+/// Exploration: an entry drawn with probability ∝ 1/sqrt(n).
+pub fn sample_exploration(buffer: &TrajectoryBuffer, rng: &mut impl Rng) -> Option<usize> {
+    buffer.weights().sample(rng.random::<f64>())
+}
+
+/// Imitation: an entry drawn uniformly among the top `fraction` by (return desc, length asc).
+pub fn sample_imitation(
+    buffer: &TrajectoryBuffer,
+    fraction: f64,
+    rng: &mut impl Rng,
+) -> Option<usize> {
+    if buffer.is_empty() {
+        return None;
+    }
+    let k = buffer.ranking().top_count(fraction);
+    buffer.ranking().iter().nth(rng.random_range(0..k))
+}
+
+/// Alg. 3: SampleDemo. `None` while the buffer is empty (the actor then uses the all-zero
+/// demonstration of §4.1).
+pub fn sample_demo(
+    buffer: &TrajectoryBuffer,
+    config: &BufferConfig,
+    rng: &mut impl Rng,
+) -> Option<Demo> {
+    let (mode, i) = sample_entry(buffer, config, rng)?;
+    Some(Demo {
+        mode,
+        embeddings: buffer.trajectory_embeddings(i),
+        ret: buffer.entries()[i].ret,
+    })
+}
+
+fn sample_entry(
+    buffer: &TrajectoryBuffer,
+    config: &BufferConfig,
+    rng: &mut impl Rng,
+) -> Option<(DemoMode, usize)> {
+    if buffer.is_empty() {
+        return None;
+    }
+    let mode = draw_mode(buffer, config, rng);
+    let i = match mode {
+        DemoMode::Imitate => sample_imitation(buffer, config.top_fraction, rng),
+        _ => sample_exploration(buffer, rng),
+    }?;
+    Some((mode, i))
+}
+
+/// Windows of stored trajectories for the supervised objective (Eq. 3): the trajectories are
+/// drawn as Alg. 3 draws demonstrations, each window starts uniformly within its trajectory
+/// and holds up to `window` actions, its embeddings running on `lookahead` further states
+/// (the demonstration chunk ahead of the last action) where the trajectory has them.
+pub fn sl_batch(
+    buffer: &TrajectoryBuffer,
+    config: &BufferConfig,
+    batch: usize,
+    window: usize,
+    lookahead: usize,
+    rng: &mut impl Rng,
+) -> Vec<SlWindow> {
+    let window = window.max(1);
+    let mut out = Vec::with_capacity(batch);
+    for _ in 0..batch {
+        let Some((_, i)) = sample_entry(buffer, config, rng) else {
+            break;
+        };
+        let (start, steps) = buffer.trajectory(i);
+        let len = steps.len();
+        let w = window.min(len);
+        let s = rng.random_range(0..=len - w);
+        let embedding_at = |t: usize| if t == 0 { start } else { steps[t - 1].embedding };
+        let end = (s + w + lookahead).min(len);
+        out.push(SlWindow {
+            start: s as u32,
+            trajectory_len: len as u32,
+            embeddings: (s..=end).map(embedding_at).collect(),
+            actions: steps[s..s + w].iter().map(|st| st.action).collect(),
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::buffer::tests::{emb, episode};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use std::collections::HashMap;
+
+    fn explore_only() -> BufferConfig {
+        BufferConfig {
+            satisfactory_return: f64::INFINITY,
+            ..BufferConfig::default()
+        }
+    }
+
+    /// Pearson's chi-square statistic of observed counts against expected probabilities.
+    fn chi_square(observed: &[u64], expected_p: &[f64]) -> f64 {
+        let total: u64 = observed.iter().sum();
+        observed
+            .iter()
+            .zip(expected_p)
+            .map(|(&o, &p)| {
+                let e = p * total as f64;
+                (o as f64 - e).powi(2) / e
+            })
+            .sum()
+    }
+
+    #[test]
+    fn exploration_frequencies_follow_inverse_sqrt_counts() {
+        let mut b = TrajectoryBuffer::new();
+        // Visits: e=1 → 1, e=2 → 4, e=3 → 9, e=4 → 16, e=5 → 25.
+        for (x, n) in [(1, 1), (2, 4), (3, 9), (4, 16), (5, 25)] {
+            for _ in 0..n {
+                b.update(&episode(0, &[(x, 0.0)]));
+            }
+        }
+        let weights: Vec<f64> = (1..=5).map(|k| 1.0 / k as f64).collect();
+        let sum: f64 = weights.iter().sum();
+        let p: Vec<f64> = weights.iter().map(|w| w / sum).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut counts = [0u64; 5];
+        let config = explore_only();
+        for _ in 0..100_000 {
+            let demo = sample_demo(&b, &config, &mut rng).unwrap();
+            assert_eq!(demo.mode, DemoMode::Explore);
+            counts[(demo.target().values()[0] - 1) as usize] += 1;
+        }
+        // 4 degrees of freedom: the 0.999 quantile is 18.47.
+        let stat = chi_square(&counts, &p);
+        assert!(stat < 18.47, "chi-square {stat}, counts {counts:?}");
+        // And the test is able to fail: uniform frequencies are rejected.
+        let stat_uniform = chi_square(&counts, &[0.2; 5]);
+        assert!(stat_uniform > 18.47, "uniform fits too well: {stat_uniform}");
+    }
+
+    #[test]
+    fn imitation_samples_among_the_top_one_percent() {
+        let mut b = TrajectoryBuffer::new();
+        // 300 entries with returns 0..299 reached in one step: top 1% = the best 3.
+        for x in 0..300 {
+            b.update(&episode(-1, &[(x, x as f32)]));
+        }
+        // Same return as the best but longer: ranks below it.
+        b.update(&episode(-1, &[(1000, 0.0), (1001, 299.0)]));
+        let config = BufferConfig {
+            satisfactory_return: 100.0,
+            ..BufferConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut seen: HashMap<i32, u64> = HashMap::new();
+        for _ in 0..3000 {
+            let demo = sample_demo(&b, &config, &mut rng).unwrap();
+            assert_eq!(demo.mode, DemoMode::Imitate);
+            *seen.entry(demo.target().values()[0]).or_default() += 1;
+        }
+        let mut keys: Vec<i32> = seen.keys().copied().collect();
+        keys.sort();
+        assert_eq!(keys, vec![298, 299, 1001]);
+        assert!(seen.values().all(|&c| c > 800), "{seen:?}");
+    }
+
+    #[test]
+    fn at_least_one_trajectory_is_imitated() {
+        let mut b = TrajectoryBuffer::new();
+        b.update(&episode(0, &[(1, 1.0), (2, 5.0)]));
+        let config = BufferConfig {
+            satisfactory_return: 6.0,
+            ..BufferConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let demo = sample_demo(&b, &config, &mut rng).unwrap();
+        assert_eq!(demo.mode, DemoMode::Imitate);
+        assert_eq!(demo.embeddings, vec![emb(&[0]), emb(&[1]), emb(&[2])]);
+        assert_eq!(demo.ret, 6.0);
+    }
+
+    #[test]
+    fn steps_schedule_imitates_in_proportion() {
+        let mut b = TrajectoryBuffer::new();
+        for _ in 0..10 {
+            b.update(&episode(0, &[(1, 0.0), (2, 1.0)]));
+        }
+        // 20 steps of 80 total: p = 0.25.
+        let config = BufferConfig {
+            switch: SwitchRule::Steps,
+            total_steps: 80,
+            ..BufferConfig::default()
+        };
+        assert_eq!(imitation_probability(&b, &config), 0.25);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let imitate = (0..20_000)
+            .filter(|_| draw_mode(&b, &config, &mut rng) == DemoMode::Imitate)
+            .count();
+        assert!((4_600..5_400).contains(&imitate), "{imitate}");
+    }
+
+    #[test]
+    fn sl_windows_are_consistent_slices_of_trajectories() {
+        let mut b = TrajectoryBuffer::new();
+        let steps: Vec<(i32, f32)> = (1..=50).map(|x| (x, 0.0)).collect();
+        b.update(&episode(0, &steps));
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let batch = sl_batch(&b, &explore_only(), 16, 8, 10, &mut rng);
+        assert_eq!(batch.len(), 16);
+        for w in batch {
+            let len = w.trajectory_len as usize;
+            let s = w.start as usize;
+            assert!(w.actions.len() == 8.min(len) && s + w.actions.len() <= len);
+            assert_eq!(w.embeddings[0], emb(&[s as i32]));
+            assert_eq!(w.embeddings.len(), (s + 8 + 10).min(len) - s + 1);
+            for (k, e) in w.embeddings.iter().enumerate() {
+                assert_eq!(e.values()[0], (s + k) as i32);
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_same_draws() {
+        let mut b = TrajectoryBuffer::new();
+        for x in 0..50 {
+            b.update(&episode(0, &[(x, 0.0), (x + 100, 0.0)]));
+        }
+        let draw = |seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            (0..20)
+                .map(|_| sample_demo(&b, &explore_only(), &mut rng).unwrap().target())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(draw(9), draw(9));
+        assert_ne!(draw(9), draw(10));
+    }
+}

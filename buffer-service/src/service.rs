@@ -1,0 +1,133 @@
+//! The live buffer service: episodes in over iceoryx2, Alg. 2 on each, every accepted one
+//! logged durably; demo, SL, stats and entry requests answered in between.
+
+use crate::core::BufferCore;
+use crate::persist::Store;
+use protocol::config::BufferConfig;
+use protocol::services::Endpoint;
+use protocol::{Episode, RunId, codec};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Episodes taken per turn before pending requests are answered, so demo latency stays
+/// low while many actors stream.
+const EPISODES_PER_TURN: usize = 64;
+/// The longest sleep between two looks at the queues (wake-ups usually come sooner).
+const IDLE_WAIT: Duration = Duration::from_millis(10);
+const PROGRESS_EVERY: Duration = Duration::from_secs(30);
+
+/// Runs the service of `run` on the data in `data_dir` until a termination signal.
+pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), String> {
+    let (mut store, buffer, recovery) = Store::open(data_dir).map_err(|e| e.to_string())?;
+    let mut core = BufferCore::new(buffer, config);
+    tracing::info!(
+        "restored {} episodes ({} from the snapshot, {} from the log), {} entries, from {}",
+        core.buffer.episodes_ingested(),
+        recovery.snapshot_episodes,
+        recovery.log_episodes,
+        core.buffer.len(),
+        data_dir.display()
+    );
+    if recovery.cut_bytes > 0 {
+        tracing::warn!(
+            "cut {} bytes of damaged log tail ({})",
+            recovery.cut_bytes,
+            recovery.cut_reason.as_deref().unwrap_or("")
+        );
+    }
+
+    let endpoint = Endpoint::join(run, "buffer").map_err(|e| e.to_string())?;
+    let episodes = endpoint.episode_receiver().map_err(|e| e.to_string())?;
+    let requests = endpoint.buffer_server().map_err(|e| e.to_string())?;
+    let wakeup = endpoint.buffer_wakeup().map_err(|e| e.to_string())?;
+    tracing::info!("buffer service of run '{run}' is up");
+
+    let fsync_interval = Duration::from_millis(core.config.fsync_interval_ms);
+    let snapshot_interval = Duration::from_secs(core.config.snapshot_interval_s);
+    let mut last_sync = Instant::now();
+    let mut last_snapshot = Instant::now();
+    let mut last_progress = Instant::now();
+    let mut snapshot_due = false;
+    let mut store_error = None;
+
+    while endpoint.keep_running(Duration::ZERO) {
+        let wait = if store.unsynced() > 0 {
+            fsync_interval.saturating_sub(last_sync.elapsed()).min(IDLE_WAIT)
+        } else {
+            IDLE_WAIT
+        };
+        wakeup.wait(wait).map_err(|e| e.to_string())?;
+        loop {
+            let mut taken = 0;
+            episodes
+                .drain(EPISODES_PER_TURN, |sender, bytes| {
+                    taken += 1;
+                    core.note_received(sender);
+                    if let Err(e) = accept(&mut core, &mut store, bytes) {
+                        store_error.get_or_insert(e);
+                    }
+                })
+                .map_err(|e| e.to_string())?;
+            if let Some(e) = store_error.take() {
+                return Err(e);
+            }
+            snapshot_due |= taken > 0;
+            requests
+                .serve(|bytes| core.answer_bytes(bytes))
+                .map_err(|e| e.to_string())?;
+            if taken < EPISODES_PER_TURN {
+                break;
+            }
+        }
+        if store.unsynced() > 0 && last_sync.elapsed() >= fsync_interval {
+            store.sync().map_err(|e| e.to_string())?;
+            core.unsynced = 0;
+            last_sync = Instant::now();
+        }
+        if snapshot_due && last_snapshot.elapsed() >= snapshot_interval {
+            store.snapshot(&core.buffer).map_err(|e| e.to_string())?;
+            last_snapshot = Instant::now();
+            snapshot_due = false;
+        }
+        if last_progress.elapsed() >= PROGRESS_EVERY {
+            let s = core.stats();
+            tracing::info!(
+                "{} episodes, {} steps, {} entries, best return {}, {} rejected",
+                s.episodes,
+                s.steps,
+                s.entries,
+                s.best.map_or("-".into(), |b| b.ret.to_string()),
+                core.rejected_total()
+            );
+            last_progress = Instant::now();
+        }
+    }
+    store.snapshot(&core.buffer).map_err(|e| e.to_string())?;
+    tracing::info!(
+        "stopped; {} episodes held durably in {}",
+        core.buffer.episodes_ingested(),
+        data_dir.display()
+    );
+    Ok(())
+}
+
+/// Takes one message off the episode service: rejected (and counted) unless it decodes,
+/// has this protocol's version and passes the checks; logged before it changes the buffer.
+fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), String> {
+    let episode = match codec::decode::<Episode>(bytes).and_then(|ep| {
+        core.check(&ep)?;
+        Ok(ep)
+    }) {
+        Ok(ep) => ep,
+        Err(why) => {
+            core.reject(why);
+            return Ok(());
+        }
+    };
+    store
+        .append(codec::body(bytes))
+        .map_err(|e| e.to_string())?;
+    core.buffer.update(&episode);
+    core.unsynced = store.unsynced();
+    Ok(())
+}

@@ -1,0 +1,22 @@
+//! The messages of dtsil-rs and the one place that opens its iceoryx2 services.
+//!
+//! Every message travels as bytes behind an envelope ([`codec`]) carrying the protocol
+//! version, so a process of another version, or garbage, is recognised and rejected.
+
+pub mod cli;
+pub mod codec;
+pub mod config;
+pub mod embedding;
+pub mod episode;
+pub mod messages;
+pub mod run;
+pub mod services;
+
+pub use codec::PROTOCOL_VERSION;
+pub use embedding::{Embedding, MAX_EMBEDDING_DIM};
+pub use episode::{Action, DemoMode, Episode, EpisodeHeader, Rejection, Step};
+pub use messages::{
+    Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,
+};
+pub use run::RunId;
+pub use services::{Endpoint, IpcError};

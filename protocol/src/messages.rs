@@ -1,0 +1,142 @@
+//! What the buffer service is asked and what it answers (actors, learner, probe).
+
+use crate::embedding::Embedding;
+use crate::episode::{Action, DemoMode, Step};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A request to the buffer service. None of them changes the buffer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum BufferRequest {
+    /// Alg. 3: a demonstration for a new episode; `seed` makes the draw reproducible.
+    Demo { seed: u64 },
+    /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, each with
+    /// `lookahead` embeddings past its last action.
+    SlBatch {
+        seed: u64,
+        batch: u32,
+        window: u32,
+        lookahead: u32,
+    },
+    /// The statistics of the buffer.
+    Stats,
+    /// The `n` best entries by (return desc, length asc).
+    Top { n: u32 },
+    /// One entry with its whole trajectory.
+    Entry { embedding: Embedding },
+    /// N(e), the global visit counts, for count-based exploration bonuses.
+    VisitCounts { embeddings: Vec<Embedding> },
+    /// How many messages the buffer has taken from episode sender `sender` (accepted or
+    /// rejected): a sender flushes by waiting until this reaches what it sent.
+    Received { sender: u128 },
+}
+
+/// The answer to a [`BufferRequest`], same variant order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum BufferResponse {
+    /// `None` while the buffer is empty.
+    Demo(Option<Demo>),
+    SlBatch(Vec<SlWindow>),
+    Stats(Stats),
+    Top(Vec<EntryInfo>),
+    /// `None` when no entry has that embedding.
+    Entry(Option<EntryDetail>),
+    VisitCounts(Vec<u64>),
+    Received(u64),
+    /// The request could not be decoded or served; says why.
+    Error(String),
+}
+
+/// A demonstration g = {e_0, …, e_|g|} sampled by Alg. 3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Demo {
+    pub mode: DemoMode,
+    /// e_0 … e_|g|: the start and every embedding after it, ending at the entry's embedding.
+    pub embeddings: Vec<Embedding>,
+    /// The return of the stored trajectory.
+    #[serde(rename = "return")]
+    pub ret: f64,
+}
+
+impl Demo {
+    /// The embedding the demonstration leads to.
+    pub fn target(&self) -> Embedding {
+        *self.embeddings.last().expect("a demo holds at least e_0 and e_1")
+    }
+}
+
+/// A window of a stored trajectory for supervised imitation (Eq. 3): `embeddings[i]` is the
+/// state in which `actions[i]` was taken; `embeddings` runs on past the last action (up to
+/// the end of the trajectory) so that the demonstration chunk ahead can be formed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SlWindow {
+    /// Where the window starts in the stored trajectory.
+    pub start: u32,
+    /// Length of the whole stored trajectory.
+    pub trajectory_len: u32,
+    pub embeddings: Vec<Embedding>,
+    pub actions: Vec<Action>,
+}
+
+/// One buffer entry: e → (τ, return, length, n).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EntryInfo {
+    pub embedding: Embedding,
+    pub n: u64,
+    pub length: u32,
+    #[serde(rename = "return")]
+    pub ret: f64,
+}
+
+/// An entry with its trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EntryDetail {
+    pub embedding: Embedding,
+    pub n: u64,
+    pub length: u32,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub start: Embedding,
+    pub steps: Vec<Step>,
+}
+
+/// The best trajectory held.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    pub embedding: Embedding,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub length: u32,
+}
+
+/// What the buffer holds and has seen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Stats {
+    /// Distinct embeddings stored.
+    pub entries: u64,
+    /// Σ n over entries.
+    pub total_visits: u64,
+    /// Episodes ingested.
+    pub episodes: u64,
+    /// Steps of all ingested episodes.
+    pub steps: u64,
+    /// Distinct episodes kept because some entry's trajectory is a prefix of them.
+    pub episodes_held: u64,
+    pub best: Option<Best>,
+    /// Mean return of the last 40 ingested episodes.
+    pub avg_return_last40: Option<f64>,
+    /// Mean imitation success ratio of the last 40 ingested episodes.
+    pub imitation_success_last40: Option<f64>,
+    /// Bytes of trajectory data held in memory.
+    pub bytes_held: u64,
+    /// Episodes known to be on disk (fsync'd); equals `episodes` once the log is flushed.
+    pub durable_episodes: u64,
+    /// Alg. 3's mode if the next demonstration were drawn now (imitation when its
+    /// probability is at least one half).
+    pub mode: DemoMode,
+    /// Probability that the next demonstration is an imitation one.
+    pub imitation_probability: f64,
+    pub embedding_dim: Option<u32>,
+    /// Messages dropped, by reason.
+    pub rejected: BTreeMap<String, u64>,
+}

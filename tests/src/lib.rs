@@ -1,0 +1,287 @@
+//! Harness for tests that run the project's binaries as real processes on a run of their
+//! own (a unique iceoryx2 prefix), so tests never see each other or a user's run.
+//!
+//! The binaries are those built next to the test executable (`cargo build --workspace
+//! --bins` first; `deploy/test.sh` does both).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{Value, json};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// Path of one of the project's binaries in the target dir of this test build.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows where it runs");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: run `cargo build --workspace --bins` before the tests (deploy/test.sh does)",
+        path.display()
+    );
+    path
+}
+
+/// A run id no other test (or process) uses.
+pub fn unique_run(tag: &str) -> String {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    format!("t-{tag}-{}-{n}-{nanos:x}", std::process::id())
+}
+
+/// A fresh scratch directory for one test.
+pub fn scratch_dir(run: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join("dtsil-tests").join(run);
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A child process that is killed (-9) when dropped, so a failing test leaves nothing behind.
+pub struct Proc {
+    pub child: Child,
+    pub name: String,
+}
+
+impl Proc {
+    pub fn spawn(name: &str, args: &[&str], stderr_file: &Path) -> Proc {
+        let stderr = fs::File::create(stderr_file).unwrap();
+        let child = Command::new(bin(name))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        Proc {
+            child,
+            name: name.to_owned(),
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Sends SIGINT (a clean stop) and waits for the exit.
+    pub fn interrupt(&mut self) -> ExitStatus {
+        signal(self.pid(), "-INT");
+        self.wait(Duration::from_secs(20))
+    }
+
+    /// kill -9: the process gets no chance to clean up.
+    pub fn kill_hard(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    pub fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let started = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(
+                started.elapsed() < timeout,
+                "{} did not exit within {timeout:?}",
+                self.name
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn is_running(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.is_running() {
+            self.kill_hard();
+        }
+    }
+}
+
+pub fn signal(pid: u32, sig: &str) {
+    let status = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// Runs a binary to completion.
+pub fn run(name: &str, args: &[&str]) -> Output {
+    Command::new(bin(name))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {name}: {e}"))
+}
+
+/// Runs a binary that must succeed and print JSON.
+pub fn run_json(name: &str, args: &[&str]) -> Value {
+    let out = run(name, args);
+    assert!(
+        out.status.success(),
+        "{name} {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{name} {args:?} printed no JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+/// `dtsil-probe --run RUN --json ARGS…`.
+pub fn probe(run: &str, args: &[&str]) -> Value {
+    let mut all = vec!["--run", run, "--json"];
+    all.extend_from_slice(args);
+    run_json("dtsil-probe", &all)
+}
+
+/// Polls `probe stats` until `ready` holds (or panics after `timeout`).
+pub fn wait_for_stats(run: &str, timeout: Duration, ready: impl Fn(&Value) -> bool) -> Value {
+    let started = Instant::now();
+    loop {
+        let out = run_probe_stats(run);
+        if let Some(stats) = out
+            && ready(&stats)
+        {
+            return stats;
+        }
+        assert!(
+            started.elapsed() < timeout,
+            "buffer of run {run} not ready within {timeout:?}; last stats: {:?}",
+            run_probe_stats(run)
+        );
+        std::thread::sleep(Duration::from_millis(25));
+    }
+}
+
+fn run_probe_stats(run: &str) -> Option<Value> {
+    let out = self::run("dtsil-probe", &["--run", run, "--json", "stats"]);
+    if !out.status.success() {
+        return None;
+    }
+    serde_json::from_slice(&out.stdout).ok()
+}
+
+/// Starts `dtsil-buffer serve` for `run` with data in `data_dir`, and waits until it answers.
+pub fn start_buffer(run: &str, data_dir: &Path, extra: &[&str], log: &Path) -> Proc {
+    let data = data_dir.to_str().unwrap();
+    let mut args = vec!["serve", "--run", run, "--data-dir", data];
+    args.extend_from_slice(extra);
+    let mut proc = Proc::spawn("dtsil-buffer", &args, log);
+    let started = Instant::now();
+    while run_probe_stats(run).is_none() {
+        assert!(
+            proc.is_running(),
+            "dtsil-buffer serve exited: {}",
+            fs::read_to_string(log).unwrap_or_default()
+        );
+        assert!(started.elapsed() < Duration::from_secs(20), "buffer did not come up");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    proc
+}
+
+/// Random-walk episodes on a 2-D grid with sparse rewards, as JSON lines, each of a length
+/// drawn from `lengths`; deterministic in `seed`.
+pub fn synthetic_episodes(
+    seed: u64,
+    count: usize,
+    lengths: std::ops::RangeInclusive<usize>,
+) -> Vec<String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|_| {
+            let len = rng.random_range(lengths.clone());
+            let (mut x, mut y, mut ret) = (0i32, 0i32, 0i32);
+            let mut embeddings = vec![json!([x, y, ret])];
+            let mut actions = Vec::with_capacity(len);
+            let mut rewards = Vec::with_capacity(len);
+            for _ in 0..len {
+                let a = rng.random_range(0..5u32);
+                match a {
+                    0 => y -= 1,
+                    1 => y += 1,
+                    2 => x -= 1,
+                    3 => x += 1,
+                    _ => {}
+                }
+                x = x.clamp(-10, 10);
+                y = y.clamp(-10, 10);
+                let r = if (x + y) % 7 == 0 && rng.random_range(0..4) == 0 { 1 } else { 0 };
+                ret += r;
+                actions.push(a);
+                rewards.push(r);
+                embeddings.push(json!([x, y, ret]));
+            }
+            json!({"embeddings": embeddings, "actions": actions, "rewards": rewards}).to_string()
+        })
+        .collect()
+}
+
+pub fn write_lines(path: &Path, lines: &[String]) {
+    let mut f = fs::File::create(path).unwrap();
+    for l in lines {
+        writeln!(f, "{l}").unwrap();
+    }
+}
+
+/// The entries a `top` listing or `ingest --entries` reports, keyed for comparison.
+pub fn entry_set(entries: &Value) -> Vec<(String, u64, u64, String)> {
+    let mut set: Vec<_> = entries
+        .as_array()
+        .expect("an array of entries")
+        .iter()
+        .map(|e| {
+            (
+                e["embedding"].to_string(),
+                e["n"].as_u64().unwrap(),
+                e["length"].as_u64().unwrap(),
+                e["return"].to_string(),
+            )
+        })
+        .collect();
+    set.sort();
+    set
+}
+
+/// Files this run left in shared memory and in iceoryx2's directory.
+pub fn leftover_ipc_files(run: &str) -> Vec<PathBuf> {
+    let prefix = format!("dtsil_{run}_");
+    let mut found = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        collect(Path::new(dir), &prefix, &mut found);
+    }
+    found
+}
+
+fn collect(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            collect(&path, prefix, found);
+        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+            found.push(path);
+        }
+    }
+}
