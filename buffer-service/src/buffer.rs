@@ -6,8 +6,8 @@
 
 use crate::rank::{RankKey, Ranking};
 use crate::sum_tree::SumTree;
-use protocol::{Best, EntryDetail, EntryInfo, Episode, Step};
 use protocol::Embedding;
+use protocol::{Best, EntryDetail, EntryInfo, Episode, Step};
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, VecDeque};
 
@@ -106,7 +106,12 @@ impl TrajectoryBuffer {
             buffer.ranking.insert(entry.rank_key(), i);
             buffer.total_visits += entry.n;
         }
-        buffer.bytes_held = buffer.state.episodes.values().map(StoredEpisode::bytes).sum();
+        buffer.bytes_held = buffer
+            .state
+            .episodes
+            .values()
+            .map(StoredEpisode::bytes)
+            .sum();
         buffer
     }
 
@@ -179,7 +184,8 @@ impl TrajectoryBuffer {
         touched.sort_unstable();
         touched.dedup();
         for i in touched {
-            self.weights.set(i, exploration_weight(self.state.entries[i].n));
+            self.weights
+                .set(i, exploration_weight(self.state.entries[i].n));
         }
         if refs > 0 {
             let stored = StoredEpisode {
@@ -378,7 +384,11 @@ pub(crate) mod tests {
         assert_eq!(b.episodes_held(), 1);
         assert_eq!(
             b.bytes_held(),
-            b.state().episodes.values().map(StoredEpisode::bytes).sum::<u64>()
+            b.state()
+                .episodes
+                .values()
+                .map(StoredEpisode::bytes)
+                .sum::<u64>()
         );
     }
 
@@ -425,12 +435,12 @@ pub(crate) mod tests {
     }
 
     fn arb_episodes() -> impl Strategy<Value = Vec<Episode>> {
-        let step = (0i32..6, prop_oneof![Just(0.0f32), Just(1.0), Just(-1.0), Just(0.5)]);
-        proptest::collection::vec(
-            (0i32..3, proptest::collection::vec(step, 0..12)),
-            1..25,
-        )
-        .prop_map(|eps| eps.iter().map(|(s, st)| episode(*s, st)).collect())
+        let step = (
+            0i32..6,
+            prop_oneof![Just(0.0f32), Just(1.0), Just(-1.0), Just(0.5)],
+        );
+        proptest::collection::vec((0i32..3, proptest::collection::vec(step, 0..12)), 1..25)
+            .prop_map(|eps| eps.iter().map(|(s, st)| episode(*s, st)).collect())
     }
 
     proptest! {

@@ -4,9 +4,7 @@
 use crate::buffer::TrajectoryBuffer;
 use crate::sampling;
 use protocol::config::BufferConfig;
-use protocol::{
-    BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec,
-};
+use protocol::{BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::{BTreeMap, HashMap};

@@ -53,8 +53,8 @@ pub fn parse_line(text: &str, line_no: usize, dim: Option<usize>) -> Result<Epis
 /// Reads every episode of a JSON-lines file; blank lines are skipped. All embeddings must
 /// have the dimension of the first.
 pub fn read_file(path: &Path) -> Result<Vec<Episode>, String> {
-    let file = std::fs::File::open(path)
-        .map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+    let file =
+        std::fs::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
     let mut episodes = Vec::new();
     let mut dim = None;
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
@@ -85,8 +85,12 @@ mod tests {
         assert_eq!(ep.len(), 2);
         assert_eq!(ep.total_return(), 1.5);
         assert_eq!(ep.steps[1].embedding.values(), &[1, 1]);
-        let e = parse_line(r#"{"embeddings": [[0]], "actions": [1], "rewards": [0]}"#, 7, None)
-            .unwrap_err();
+        let e = parse_line(
+            r#"{"embeddings": [[0]], "actions": [1], "rewards": [0]}"#,
+            7,
+            None,
+        )
+        .unwrap_err();
         assert!(e.starts_with("line 7:"), "{e}");
         let e = parse_line("{not json", 3, None).unwrap_err();
         assert!(e.starts_with("line 3:"), "{e}");

@@ -265,7 +265,9 @@ fn read_snapshot(path: &Path) -> Result<Snapshot, StoreError> {
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
     if version != FORMAT_VERSION {
-        return Err(corrupt(&format!("format version {version}, expected {FORMAT_VERSION}")));
+        return Err(corrupt(&format!(
+            "format version {version}, expected {FORMAT_VERSION}"
+        )));
     }
     let crc = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
     let len = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
@@ -321,11 +323,19 @@ mod tests {
         drop(store);
         let log = dir.join(LOG_FILE);
         let len = fs::metadata(&log).unwrap().len();
-        OpenOptions::new().write(true).open(&log).unwrap().set_len(len - 3).unwrap();
+        OpenOptions::new()
+            .write(true)
+            .open(&log)
+            .unwrap()
+            .set_len(len - 3)
+            .unwrap();
         let (_, restored, recovery) = Store::open(&dir).unwrap();
         assert_eq!(restored.episodes_ingested(), 1);
         assert!(recovery.cut_reason.unwrap().contains("torn"));
-        assert_eq!(fs::read(recovery.cut_file.unwrap()).unwrap().len() as u64, recovery.cut_bytes);
+        assert_eq!(
+            fs::read(recovery.cut_file.unwrap()).unwrap().len() as u64,
+            recovery.cut_bytes
+        );
         // The cut is permanent: the next start finds a clean log.
         let (_, again, recovery) = Store::open(&dir).unwrap();
         assert_eq!(again.episodes_ingested(), 1);
@@ -345,7 +355,10 @@ mod tests {
         bytes[last] ^= 0xff;
         fs::write(&snap, bytes).unwrap();
         let err = Store::open(&dir).err().unwrap().to_string();
-        assert!(err.contains("corrupt") && err.contains("move it away"), "{err}");
+        assert!(
+            err.contains("corrupt") && err.contains("move it away"),
+            "{err}"
+        );
         fs::write(dir.join(LOG_FILE), b"not a log at all").unwrap();
         fs::remove_file(&snap).unwrap();
         let err = Store::open(&dir).err().unwrap().to_string();

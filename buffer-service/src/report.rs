@@ -29,7 +29,10 @@ pub fn stats_text(s: &Stats) -> String {
         ("episodes held", s.episodes_held.to_string()),
         ("best", best),
         ("avg return (last 40)", opt(s.avg_return_last40)),
-        ("imitation success (last 40)", opt(s.imitation_success_last40)),
+        (
+            "imitation success (last 40)",
+            opt(s.imitation_success_last40),
+        ),
         ("bytes held", s.bytes_held.to_string()),
         ("durable episodes", s.durable_episodes.to_string()),
         (
@@ -53,7 +56,10 @@ pub fn stats_text(s: &Stats) -> String {
 }
 
 pub fn entries_text(entries: &[EntryInfo]) -> String {
-    let mut out = format!("{:<28} {:>10} {:>8} {:>10}\n", "embedding", "return", "length", "n");
+    let mut out = format!(
+        "{:<28} {:>10} {:>8} {:>10}\n",
+        "embedding", "return", "length", "n"
+    );
     for e in entries {
         let _ = writeln!(
             out,

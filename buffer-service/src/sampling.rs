@@ -101,7 +101,13 @@ pub fn sl_batch(
         let len = steps.len();
         let w = window.min(len);
         let s = rng.random_range(0..=len - w);
-        let embedding_at = |t: usize| if t == 0 { start } else { steps[t - 1].embedding };
+        let embedding_at = |t: usize| {
+            if t == 0 {
+                start
+            } else {
+                steps[t - 1].embedding
+            }
+        };
         let end = (s + w + lookahead).min(len);
         out.push(SlWindow {
             start: s as u32,
@@ -166,7 +172,10 @@ mod tests {
         assert!(stat < 18.47, "chi-square {stat}, counts {counts:?}");
         // And the test is able to fail: uniform frequencies are rejected.
         let stat_uniform = chi_square(&counts, &[0.2; 5]);
-        assert!(stat_uniform > 18.47, "uniform fits too well: {stat_uniform}");
+        assert!(
+            stat_uniform > 18.47,
+            "uniform fits too well: {stat_uniform}"
+        );
     }
 
     #[test]

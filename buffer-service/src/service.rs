@@ -52,7 +52,9 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 
     while endpoint.keep_running(Duration::ZERO) {
         let wait = if store.unsynced() > 0 {
-            fsync_interval.saturating_sub(last_sync.elapsed()).min(IDLE_WAIT)
+            fsync_interval
+                .saturating_sub(last_sync.elapsed())
+                .min(IDLE_WAIT)
         } else {
             IDLE_WAIT
         };

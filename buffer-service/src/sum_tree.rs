@@ -26,7 +26,11 @@ impl SumTree {
 
     /// Sum of all weights.
     pub fn total(&self) -> f64 {
-        if self.capacity == 0 { 0.0 } else { self.nodes[1] }
+        if self.capacity == 0 {
+            0.0
+        } else {
+            self.nodes[1]
+        }
     }
 
     pub fn weight(&self, leaf: usize) -> f64 {

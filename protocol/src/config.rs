@@ -12,17 +12,11 @@ pub struct ExperimentConfig {
     pub buffer: BufferConfig,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     /// The run seed: every random choice derives from it.
     pub seed: u64,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        Self { seed: 0 }
-    }
 }
 
 /// When Alg. 3 switches from exploration to imitation.
@@ -132,7 +126,9 @@ impl ExperimentConfig {
 
 fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), String> {
     let usage = || {
-        format!("override {assignment:?} is not section.key=value (e.g. --set buffer.top_fraction=0.02)")
+        format!(
+            "override {assignment:?} is not section.key=value (e.g. --set buffer.top_fraction=0.02)"
+        )
     };
     let (key, value) = assignment.split_once('=').ok_or_else(usage)?;
     let (section, field) = key.trim().split_once('.').ok_or_else(usage)?;

@@ -61,7 +61,10 @@ pub struct Demo {
 impl Demo {
     /// The embedding the demonstration leads to.
     pub fn target(&self) -> Embedding {
-        *self.embeddings.last().expect("a demo holds at least e_0 and e_1")
+        *self
+            .embeddings
+            .last()
+            .expect("a demo holds at least e_0 and e_1")
     }
 }
 

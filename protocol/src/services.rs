@@ -26,6 +26,11 @@ use std::time::{Duration, Instant};
 /// The service kind used for all inter-process traffic.
 pub type Ipc = ipc::Service;
 
+type BytesTopic = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], ()>;
+type BytesRequests =
+    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), [u8], ()>;
+type Events = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
+
 /// Actor processes a run may have; the QoS below is sized for them.
 pub const MAX_ACTORS: usize = 64;
 /// Nodes per service: every actor plus learner, buffer, supervisor and some probes.
@@ -200,11 +205,7 @@ impl Endpoint {
         ServiceName::new(service).map_err(iox("service name"))
     }
 
-    fn episodes(
-        &self,
-        create: bool,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], ()>, IpcError>
-    {
+    fn episodes(&self, create: bool) -> Result<BytesTopic, IpcError> {
         let builder = self
             .node
             .service_builder(&Self::name(EPISODES)?)
@@ -217,17 +218,15 @@ impl Endpoint {
             .history_size(0)
             .enable_safe_overflow(false);
         if create {
-            builder.open_or_create().map_err(iox("opening dtsil/episodes"))
+            builder
+                .open_or_create()
+                .map_err(iox("opening dtsil/episodes"))
         } else {
             builder.open().map_err(|_| self.no_service(EPISODES))
         }
     }
 
-    fn buffer(
-        &self,
-        create: bool,
-    ) -> Result<iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), [u8], ()>, IpcError>
-    {
+    fn buffer(&self, create: bool) -> Result<BytesRequests, IpcError> {
         let builder = self
             .node
             .service_builder(&Self::name(BUFFER)?)
@@ -240,15 +239,15 @@ impl Endpoint {
             .enable_safe_overflow_for_requests(false)
             .enable_safe_overflow_for_responses(false);
         if create {
-            builder.open_or_create().map_err(iox("opening dtsil/buffer"))
+            builder
+                .open_or_create()
+                .map_err(iox("opening dtsil/buffer"))
         } else {
             builder.open().map_err(|_| self.no_service(BUFFER))
         }
     }
 
-    fn wake(
-        &self,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    fn wake(&self) -> Result<Events, IpcError> {
         self.node
             .service_builder(&Self::name(BUFFER_WAKE)?)
             .event()
@@ -464,9 +463,9 @@ impl EpisodeReceiver {
         let mut count = 0;
         while count < max
             && let Some(sample) = self
-            .subscriber
-            .receive()
-            .map_err(iox("receiving an episode"))?
+                .subscriber
+                .receive()
+                .map_err(iox("receiving an episode"))?
         {
             take(sample.header().publisher_id().value(), sample.payload());
             count += 1;

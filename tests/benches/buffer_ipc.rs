@@ -18,7 +18,8 @@ fn main() {
     let dir = scratch_dir(&run);
     let files: Vec<_> = (0..2u64)
         .map(|p| {
-            let lines = synthetic_episodes(p + 10, episodes_per_publisher, EPISODE_LEN..=EPISODE_LEN);
+            let lines =
+                synthetic_episodes(p + 10, episodes_per_publisher, EPISODE_LEN..=EPISODE_LEN);
             let f = dir.join(format!("p{p}.jsonl"));
             write_lines(&f, &lines);
             f

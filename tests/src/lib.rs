@@ -18,7 +18,10 @@ use std::time::{Duration, Instant};
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("the test knows where it runs");
     // target/<profile>/deps/<test> → target/<profile>/<name>
-    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>");
     let path = dir.join(name);
     assert!(
         path.exists(),
@@ -193,7 +196,10 @@ pub fn start_buffer(run: &str, data_dir: &Path, extra: &[&str], log: &Path) -> P
             "dtsil-buffer serve exited: {}",
             fs::read_to_string(log).unwrap_or_default()
         );
-        assert!(started.elapsed() < Duration::from_secs(20), "buffer did not come up");
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "buffer did not come up"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     proc
@@ -225,7 +231,11 @@ pub fn synthetic_episodes(
                 }
                 x = x.clamp(-10, 10);
                 y = y.clamp(-10, 10);
-                let r = if (x + y) % 7 == 0 && rng.random_range(0..4) == 0 { 1 } else { 0 };
+                let r = if (x + y) % 7 == 0 && rng.random_range(0..4) == 0 {
+                    1
+                } else {
+                    0
+                };
                 ret += r;
                 actions.push(a);
                 rewards.push(r);
@@ -260,6 +270,18 @@ pub fn entry_set(entries: &Value) -> Vec<(String, u64, u64, String)> {
         .collect();
     set.sort();
     set
+}
+
+/// Runs `dtsil-buffer cleanup` for a stopped run and checks that nothing of it is left.
+pub fn clean_up_and_check(run: &str) {
+    let out = self::run("dtsil-buffer", &["cleanup", "--run", run]);
+    assert!(
+        out.status.success(),
+        "cleanup failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let left = leftover_ipc_files(run);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 /// Files this run left in shared memory and in iceoryx2's directory.

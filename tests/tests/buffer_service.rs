@@ -44,8 +44,16 @@ fn every_episode_of_two_publishers_is_ingested_and_the_probe_agrees() {
     let out = integration_tests::run("dtsil-buffer", &["cleanup", "--run", &run]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("still run"));
-    assert!(pa.wait(WAIT).success(), "{}", fs::read_to_string(dir.join("send-a.log")).unwrap());
-    assert!(pb.wait(WAIT).success(), "{}", fs::read_to_string(dir.join("send-b.log")).unwrap());
+    assert!(
+        pa.wait(WAIT).success(),
+        "{}",
+        fs::read_to_string(dir.join("send-a.log")).unwrap()
+    );
+    assert!(
+        pb.wait(WAIT).success(),
+        "{}",
+        fs::read_to_string(dir.join("send-b.log")).unwrap()
+    );
 
     let stats = probe(&run, &["stats"]);
     // Alg. 2's (return, length, n) per embedding do not depend on the order episodes
@@ -73,17 +81,17 @@ fn every_episode_of_two_publishers_is_ingested_and_the_probe_agrees() {
         .collect::<Vec<_>>()
         .join(",");
     let entry = probe(&run, &["entry", &emb]);
-    assert_eq!(entry["steps"].as_array().unwrap().len() as u64, best["length"]);
-    assert_eq!(entry["steps"].as_array().unwrap().last().unwrap()["embedding"], best["embedding"]);
+    assert_eq!(
+        entry["steps"].as_array().unwrap().len() as u64,
+        best["length"]
+    );
+    assert_eq!(
+        entry["steps"].as_array().unwrap().last().unwrap()["embedding"],
+        best["embedding"]
+    );
 
     assert!(service.interrupt().success());
-    let out = integration_tests::run("dtsil-buffer", &["cleanup", "--run", &run]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(
-        leftover_ipc_files(&run).is_empty(),
-        "left behind: {:?}",
-        leftover_ipc_files(&run)
-    );
+    clean_up_and_check(&run);
 }
 
 #[test]
@@ -102,7 +110,9 @@ fn after_kill_9_every_durably_logged_episode_is_back() {
         &["send", "--run", &run, file.to_str().unwrap()],
         &dir.join("send.log"),
     );
-    let before = wait_for_stats(&run, WAIT, |s| s["durable_episodes"].as_u64().unwrap() >= 300);
+    let before = wait_for_stats(&run, WAIT, |s| {
+        s["durable_episodes"].as_u64().unwrap() >= 300
+    });
     service.kill_hard();
     sender.kill_hard();
     let durable = before["durable_episodes"].as_u64().unwrap();
@@ -111,7 +121,10 @@ fn after_kill_9_every_durably_logged_episode_is_back() {
     let mut service = start_buffer(&run, &data, &opts, &dir.join("serve2.log"));
     let after = probe(&run, &["stats"]);
     let restored = after["episodes"].as_u64().unwrap();
-    assert!(restored >= durable, "{restored} restored, {durable} were durable");
+    assert!(
+        restored >= durable,
+        "{restored} restored, {durable} were durable"
+    );
     // One sender, so the log holds the file's first `restored` episodes in order: the
     // restored buffer must be exactly what ingesting them gives.
     let prefix = dir.join("prefix.jsonl");
@@ -127,14 +140,25 @@ fn after_kill_9_every_durably_logged_episode_is_back() {
     service.kill_hard();
     let log = data.join("episodes.log");
     let len = fs::metadata(&log).unwrap().len();
-    fs::OpenOptions::new().write(true).open(&log).unwrap().set_len(len - 5).unwrap();
+    fs::OpenOptions::new()
+        .write(true)
+        .open(&log)
+        .unwrap()
+        .set_len(len - 5)
+        .unwrap();
     let mut service = start_buffer(&run, &data, &opts, &dir.join("serve3.log"));
     let stats = probe(&run, &["stats"]);
     assert_eq!(stats["episodes"].as_u64().unwrap(), restored - 1);
     let serve_log = fs::read_to_string(dir.join("serve3.log")).unwrap();
-    assert!(serve_log.contains("torn record") && serve_log.contains("cut"), "{serve_log}");
+    assert!(
+        serve_log.contains("torn record") && serve_log.contains("cut"),
+        "{serve_log}"
+    );
     assert!(fs::read_dir(&data).unwrap().any(|e| {
-        e.unwrap().file_name().to_string_lossy().starts_with("episodes.log.cut-at-")
+        e.unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with("episodes.log.cut-at-")
     }));
 
     // A corrupt snapshot stops the service with a one-line error naming the fix.
@@ -151,16 +175,20 @@ fn after_kill_9_every_durably_logged_episode_is_back() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     let last = err.lines().last().unwrap_or_default();
-    assert!(last.starts_with("error: snapshot") && last.contains("move it away"), "{err}");
+    assert!(
+        last.starts_with("error: snapshot") && last.contains("move it away"),
+        "{err}"
+    );
     // Moved away, the log alone rebuilds the same buffer.
     fs::rename(&snapshot, data.join("snapshot.bad")).unwrap();
     let mut service = start_buffer(&run, &data, &opts, &dir.join("serve4.log"));
-    assert_eq!(probe(&run, &["stats"])["episodes"].as_u64().unwrap(), restored - 1);
+    assert_eq!(
+        probe(&run, &["stats"])["episodes"].as_u64().unwrap(),
+        restored - 1
+    );
     assert!(service.interrupt().success());
     // What the killed processes left behind is cleaned up.
-    let out = integration_tests::run("dtsil-buffer", &["cleanup", "--run", &run]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(leftover_ipc_files(&run).is_empty(), "{:?}", leftover_ipc_files(&run));
+    clean_up_and_check(&run);
 }
 
 fn episode(values: &[[i32; 2]], reward: f32) -> Episode {
@@ -209,11 +237,15 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
             .send_bytes(&codec::encode_with_version(&good, 999), timeout)
             .unwrap();
     }
-    sender.send(&episode(&[[0, 0], [5, 5]], f32::NAN), timeout).unwrap();
+    sender
+        .send(&episode(&[[0, 0], [5, 5]], f32::NAN), timeout)
+        .unwrap();
     let mut wrong_dim = episode(&[[0, 0], [5, 5]], 0.0);
     wrong_dim.steps[0].embedding = Embedding::new(&[1, 2, 3]).unwrap();
     sender.send(&wrong_dim, timeout).unwrap();
-    sender.send(&episode(&[[0, 0], [2, 2]], 0.0), timeout).unwrap();
+    sender
+        .send(&episode(&[[0, 0], [2, 2]], 0.0), timeout)
+        .unwrap();
     sender.flush(timeout).unwrap();
 
     // Garbage on the request service gets an error answer, not a crash.
@@ -233,21 +265,35 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
     assert_eq!(stats["best"]["return"], 2.0);
     assert!(service.is_running());
     assert!(service.interrupt().success());
+    drop((client, sender));
+    drop(endpoint);
+    clean_up_and_check(&run);
 }
 
 #[test]
 fn the_probe_says_clearly_when_no_service_runs() {
     let run = unique_run("none");
-    for args in [vec!["stats"], vec!["top", "3"], vec!["watch", "--count", "1"]] {
+    for args in [
+        vec!["stats"],
+        vec!["top", "3"],
+        vec!["watch", "--count", "1"],
+    ] {
         let mut all = vec!["--run", run.as_str()];
         all.extend(args);
         let out = integration_tests::run("dtsil-probe", &all);
         assert_eq!(out.status.code(), Some(1));
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(err.lines().count(), 1, "{err}");
-        assert!(err.contains("no buffer service is running for run"), "{err}");
+        assert!(
+            err.contains("no buffer service is running for run"),
+            "{err}"
+        );
     }
-    assert!(leftover_ipc_files(&run).is_empty(), "{:?}", leftover_ipc_files(&run));
+    assert!(
+        leftover_ipc_files(&run).is_empty(),
+        "{:?}",
+        leftover_ipc_files(&run)
+    );
     let out = integration_tests::run("dtsil-probe", &["--run", "bad/run", "stats"]);
     assert_eq!(out.status.code(), Some(2));
 }

@@ -140,13 +140,15 @@ fn ingest(
     }
     let stats = core.stats();
     let mut entries: Vec<_> = core.buffer.entries().iter().map(|e| e.info()).collect();
-    entries.sort_by(|a, b| a.embedding.cmp(&b.embedding));
+    entries.sort_by_key(|e| e.embedding);
     let samples = sample.map(|n| {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut counts: BTreeMap<Embedding, u64> = BTreeMap::new();
         for _ in 0..n {
             if let Some(i) = sampling::sample_exploration(&core.buffer, &mut rng) {
-                *counts.entry(core.buffer.entries()[i].embedding).or_default() += 1;
+                *counts
+                    .entry(core.buffer.entries()[i].embedding)
+                    .or_default() += 1;
             }
         }
         counts

@@ -54,7 +54,9 @@ fn parse_embedding(text: &str) -> Result<Embedding, String> {
         .split(',')
         .map(|v| v.trim().parse::<i32>())
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|_| format!("{text:?} is not an embedding: give integers separated by commas, e.g. 3,5,1"))?;
+        .map_err(|_| {
+            format!("{text:?} is not an embedding: give integers separated by commas, e.g. 3,5,1")
+        })?;
     Embedding::new(&values).map_err(|e| e.to_string())
 }
 
@@ -64,8 +66,15 @@ fn main() -> ExitCode {
     cli::run_main(|| probe(&cli))
 }
 
-fn ask(client: &mut BufferClient, request: BufferRequest, timeout: Duration) -> Result<BufferResponse, String> {
-    match client.request(&request, timeout).map_err(|e| e.to_string())? {
+fn ask(
+    client: &mut BufferClient,
+    request: BufferRequest,
+    timeout: Duration,
+) -> Result<BufferResponse, String> {
+    match client
+        .request(&request, timeout)
+        .map_err(|e| e.to_string())?
+    {
         BufferResponse::Error(e) => Err(format!("the buffer service refused: {e}")),
         response => Ok(response),
     }
@@ -85,10 +94,18 @@ fn probe(cli: &Cli) -> Result<(), String> {
             let BufferResponse::Stats(s) = ask(&mut client, BufferRequest::Stats, timeout)? else {
                 return Err(unexpected());
             };
-            println!("{}", if cli.json { to_json(&s) } else { report::stats_text(&s) });
+            println!(
+                "{}",
+                if cli.json {
+                    to_json(&s)
+                } else {
+                    report::stats_text(&s)
+                }
+            );
         }
         Command::Top { n } => {
-            let BufferResponse::Top(entries) = ask(&mut client, BufferRequest::Top { n: *n }, timeout)?
+            let BufferResponse::Top(entries) =
+                ask(&mut client, BufferRequest::Top { n: *n }, timeout)?
             else {
                 return Err(unexpected());
             };
@@ -106,7 +123,10 @@ fn probe(cli: &Cli) -> Result<(), String> {
                 return Err(unexpected());
             };
             let entry = entry.ok_or_else(|| {
-                format!("no entry with embedding {embedding} in run '{}': see `dtsil-probe top 20`", cli.run)
+                format!(
+                    "no entry with embedding {embedding} in run '{}': see `dtsil-probe top 20`",
+                    cli.run
+                )
             })?;
             if cli.json {
                 println!("{}", to_json(&entry));
@@ -117,7 +137,8 @@ fn probe(cli: &Cli) -> Result<(), String> {
         Command::Watch { interval, count } => {
             let mut shown = 0u64;
             loop {
-                let BufferResponse::Stats(s) = ask(&mut client, BufferRequest::Stats, timeout)? else {
+                let BufferResponse::Stats(s) = ask(&mut client, BufferRequest::Stats, timeout)?
+                else {
                     return Err(unexpected());
                 };
                 if cli.json {

@@ -1,0 +1,201 @@
+//! `dtsil-actor`: the actor process of dtsil-rs and its tools.
+//!
+//! Errors print one line on stderr; the exit code is 2 for a wrong command line and 1 for
+//! anything else.
+
+use actor::env::{ENV_NAMES, Env, make_env};
+use actor::render;
+use actor::replay::{Replay, ReplayStep, parse_actions, replay};
+use clap::{Args, Parser, Subcommand};
+use protocol::Action;
+use std::io::{self, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "dtsil-actor", version, about = "DTSIL environments and actor")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a list of actions from a seeded reset and print every step and the return.
+    Replay(ReplayArgs),
+}
+
+#[derive(Args)]
+struct ReplayArgs {
+    /// The environment: key-door-treasure or toy-montezuma.
+    #[arg(long, value_parser = env_name)]
+    env: String,
+    /// A map file in the environment's format (default: the paper's map).
+    #[arg(long, value_name = "PATH")]
+    map: Option<PathBuf>,
+    /// Seed of the random warm-up.
+    #[arg(long, default_value_t = 0, value_name = "S")]
+    seed: u64,
+    /// Random actions before step 0 (default: the domain's, 3 for key-door-treasure, 5 for
+    /// toy-montezuma); 0 turns the warm-up off.
+    #[arg(long, value_name = "N")]
+    warmup: Option<usize>,
+    /// Comma-separated actions, e.g. 3,3,0 (grid domains: 0 up, 1 down, 2 left, 3 right,
+    /// 4 no-op).
+    #[arg(long, value_parser = action_list, allow_hyphen_values = true)]
+    actions: ActionList,
+    /// Print one JSON object {"return": R, "steps": [...]} instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Write a picture of the replayed trajectory to this PNG file.
+    #[arg(long, value_name = "FILE")]
+    png: Option<PathBuf>,
+    /// Also print the trajectory as a text picture.
+    #[arg(long)]
+    picture: bool,
+}
+
+#[derive(Clone)]
+struct ActionList(Vec<Action>);
+
+fn action_list(s: &str) -> Result<ActionList, String> {
+    parse_actions(s).map(ActionList)
+}
+
+fn env_name(s: &str) -> Result<String, String> {
+    if ENV_NAMES.contains(&s) {
+        Ok(s.to_owned())
+    } else {
+        Err(format!(
+            "unknown env `{s}`; valid names are: {}",
+            ENV_NAMES.join(", ")
+        ))
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return command_line_error(e),
+    };
+    let result = match cli.command {
+        Command::Replay(args) => replay_command(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Help and version print as clap writes them; a wrong command line becomes one line.
+fn command_line_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+        eprintln!("error: no subcommand given; use `dtsil-actor replay` (see dtsil-actor --help)");
+        return ExitCode::from(2);
+    }
+    let rendered = e.render().to_string();
+    let message: Vec<&str> = rendered
+        .lines()
+        .take_while(|l| !l.trim().is_empty())
+        .map(|l| l.trim())
+        .collect();
+    let message = message.join(" ");
+    let message = message.strip_prefix("error: ").unwrap_or(&message);
+    eprintln!("error: {message} (see dtsil-actor --help)");
+    ExitCode::from(2)
+}
+
+fn replay_command(args: ReplayArgs) -> Result<(), String> {
+    let mut env =
+        make_env(&args.env, args.map.as_deref(), args.warmup).map_err(|e| e.to_string())?;
+    let outcome = replay(env.as_mut(), args.seed, &args.actions.0);
+    let mut out = io::stdout().lock();
+    let written = match &outcome {
+        Ok(done) => {
+            if args.json {
+                writeln!(out, "{}", done.to_json())
+            } else {
+                write_table(&mut out, env.as_ref(), &args, done)
+            }
+        }
+        // The steps before the refused one are shown in the table; JSON stays all or nothing.
+        Err(failed) if !args.json => write_table(&mut out, env.as_ref(), &args, &failed.replay),
+        Err(_) => Ok(()),
+    };
+    // A closed pipe (`| head`) is not an error of the replay.
+    if let Err(e) = written
+        && e.kind() != io::ErrorKind::BrokenPipe
+    {
+        return Err(format!("cannot write to stdout: {e}"));
+    }
+    let done = outcome.map_err(|e| e.to_string())?;
+    if let Some(path) = &args.png {
+        let picture = render::trajectory_image(env.canvas(), &done.embeddings());
+        render::save_png(&picture, path).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn write_table(
+    out: &mut impl Write,
+    env: &dyn Env,
+    args: &ReplayArgs,
+    replay: &Replay,
+) -> io::Result<()> {
+    writeln!(
+        out,
+        "{}: seed {}, warm-up {} random actions, time limit {} steps, start {}",
+        env.name(),
+        args.seed,
+        env.warmup(),
+        env.time_limit(),
+        replay.start
+    )?;
+    writeln!(
+        out,
+        "{:>5}  {:>6}  {:<24}  {:>7}  done",
+        "t", "action", "embedding", "reward"
+    )?;
+    for ReplayStep {
+        t,
+        action,
+        embedding,
+        reward,
+        done,
+    } in &replay.steps
+    {
+        let action = match action {
+            Action::Discrete(a) => a.to_string(),
+            Action::Continuous([dx, dy]) => format!("{dx}:{dy}"),
+        };
+        let embedding = embedding.to_string();
+        writeln!(
+            out,
+            "{t:>5}  {action:>6}  {embedding:<24}  {reward:>7}  {done}"
+        )?;
+    }
+    let over = if env.is_done() { ", episode over" } else { "" };
+    writeln!(
+        out,
+        "return {} after {} steps{over}",
+        replay.total_return(),
+        replay.steps.len()
+    )?;
+    if args.picture {
+        write!(
+            out,
+            "{}",
+            render::trajectory_text(env.canvas(), &replay.embeddings())
+        )?;
+        writeln!(out, "{}", render::TEXT_LEGEND)?;
+    }
+    Ok(())
+}

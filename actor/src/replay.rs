@@ -1,0 +1,191 @@
+//! Replaying a list of actions from a seeded reset: to check a map, a demonstration or a
+//! claim about the best return by hand.
+
+use crate::env::{Env, StepError};
+use protocol::{Action, Embedding};
+use serde::Serialize;
+use serde_json::{Value, json};
+use std::fmt;
+
+/// One replayed step: `embedding` is the state after `action`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayStep {
+    pub t: usize,
+    pub action: Action,
+    pub embedding: Embedding,
+    pub reward: f32,
+    pub done: bool,
+}
+
+/// A replayed episode (or its beginning).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Replay {
+    /// e_0, after the warm-up.
+    pub start: Embedding,
+    pub steps: Vec<ReplayStep>,
+}
+
+impl Replay {
+    /// The undiscounted return Σ r_t.
+    pub fn total_return(&self) -> f64 {
+        self.steps
+            .iter()
+            .fold(0.0, |sum, s| sum + f64::from(s.reward))
+    }
+
+    /// e_0, e_1, …, e_T.
+    pub fn embeddings(&self) -> Vec<Embedding> {
+        std::iter::once(self.start)
+            .chain(self.steps.iter().map(|s| s.embedding))
+            .collect()
+    }
+
+    /// `{"return": R, "steps": [{"t", "action", "embedding", "reward", "done"}, …]}`, whole
+    /// numbers written as integers, keys in that order.
+    pub fn to_json(&self) -> String {
+        #[derive(Serialize)]
+        struct JsonStep {
+            t: usize,
+            action: Action,
+            embedding: Embedding,
+            reward: Value,
+            done: bool,
+        }
+        #[derive(Serialize)]
+        struct JsonReplay {
+            #[serde(rename = "return")]
+            total: Value,
+            steps: Vec<JsonStep>,
+        }
+        let replay = JsonReplay {
+            total: number(self.total_return()),
+            steps: self
+                .steps
+                .iter()
+                .map(|s| JsonStep {
+                    t: s.t,
+                    action: s.action,
+                    embedding: s.embedding,
+                    reward: number(f64::from(s.reward)),
+                    done: s.done,
+                })
+                .collect(),
+        };
+        serde_json::to_string(&replay).expect("numbers, strings and arrays always serialise")
+    }
+}
+
+fn number(v: f64) -> Value {
+    if v.fract() == 0.0 && v.abs() < 9.0e15 {
+        json!(v as i64)
+    } else {
+        json!(v)
+    }
+}
+
+/// A step of the replay was refused; `replay` holds the steps before it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayError {
+    pub replay: Replay,
+    pub t: usize,
+    pub error: StepError,
+}
+
+impl fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "action {} of the list (t = {}): {}",
+            self.t + 1,
+            self.t,
+            self.error
+        )
+    }
+}
+
+impl std::error::Error for ReplayError {}
+
+/// Resets `env` with `seed` and takes `actions` in order.
+pub fn replay(env: &mut dyn Env, seed: u64, actions: &[Action]) -> Result<Replay, ReplayError> {
+    let mut replay = Replay {
+        start: env.reset(seed),
+        steps: Vec::with_capacity(actions.len()),
+    };
+    for (t, &action) in actions.iter().enumerate() {
+        match env.step(action) {
+            Ok(step) => replay.steps.push(ReplayStep {
+                t,
+                action,
+                embedding: step.embedding,
+                reward: step.reward,
+                done: step.done,
+            }),
+            Err(error) => return Err(ReplayError { replay, t, error }),
+        }
+    }
+    Ok(replay)
+}
+
+/// Parses `3,3,0,…` (discrete) or `0.5:-1,…` (continuous dx:dy); empty means no actions.
+pub fn parse_actions(list: &str) -> Result<Vec<Action>, String> {
+    let list = list.trim();
+    if list.is_empty() {
+        return Ok(Vec::new());
+    }
+    list.split(',')
+        .enumerate()
+        .map(|(i, item)| {
+            let item = item.trim();
+            let bad = || {
+                format!(
+                    "`{item}` (item {}) is not an action; write integers like 3 (or dx:dy for continuous actions), separated by commas",
+                    i + 1
+                )
+            };
+            match item.split_once(':') {
+                None => item.parse::<u32>().map(Action::Discrete).map_err(|_| bad()),
+                Some((dx, dy)) => {
+                    let dx: f32 = dx.trim().parse().map_err(|_| bad())?;
+                    let dy: f32 = dy.trim().parse().map_err(|_| bad())?;
+                    if dx.is_finite() && dy.is_finite() {
+                        Ok(Action::Continuous([dx, dy]))
+                    } else {
+                        Err(bad())
+                    }
+                }
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_action_lists() {
+        assert_eq!(
+            parse_actions("3, 3,0").unwrap(),
+            vec![
+                Action::Discrete(3),
+                Action::Discrete(3),
+                Action::Discrete(0)
+            ]
+        );
+        assert_eq!(
+            parse_actions("0.5:-1").unwrap(),
+            vec![Action::Continuous([0.5, -1.0])]
+        );
+        assert_eq!(parse_actions("").unwrap(), vec![]);
+        assert!(parse_actions("3,,1").unwrap_err().contains("item 2"));
+        assert!(parse_actions("-1").is_err());
+        assert!(parse_actions("up").is_err());
+        assert!(parse_actions("nan:1").is_err());
+    }
+
+    #[test]
+    fn json_writes_whole_numbers_as_integers() {
+        assert_eq!(number(8.0), json!(8));
+        assert_eq!(number(0.5), json!(0.5));
+    }
+}

@@ -1,0 +1,257 @@
+//! `dtsil-actor replay` as a user runs it.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn dtsil_actor(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dtsil-actor"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json(output: &Output) -> Value {
+    assert!(output.status.success(), "{output:?}");
+    let stdout = String::from_utf8(output.stdout.clone()).unwrap();
+    assert_eq!(
+        stdout.lines().count(),
+        1,
+        "exactly one JSON object: {stdout}"
+    );
+    serde_json::from_str(&stdout).unwrap()
+}
+
+/// The one line of stderr of a failed run, and its exit code.
+fn failure(output: &Output) -> (i32, String) {
+    let stderr = String::from_utf8(output.stderr.clone()).unwrap();
+    assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (output.status.code().unwrap(), stderr)
+}
+
+const KDT_ROUTE: &str = "0,0,0,0,0,0,0,0,0,3,3,3,3,3,1,1,1,3,3,3,3,3,3,0,0,0,3,3";
+
+#[test]
+fn replay_prints_the_key_door_treasure_route_as_json() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--warmup",
+        "0",
+        "--actions",
+        KDT_ROUTE,
+        "--json",
+    ]);
+    let v = json(&out);
+    let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["return", "steps"]);
+    assert_eq!(v["return"], 8);
+    let steps = v["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 28);
+    assert_eq!(
+        steps[0],
+        serde_json::json!({"t": 0, "action": 0, "embedding": [1, 10, 0], "reward": 0, "done": false})
+    );
+    assert_eq!(steps[3]["embedding"], serde_json::json!([1, 7, 1]));
+    assert_eq!(steps[3]["reward"], 1);
+    assert_eq!(
+        steps[27],
+        serde_json::json!({"t": 27, "action": 3, "embedding": [14, 2, 8], "reward": 5, "done": true})
+    );
+    assert!(steps[..27].iter().all(|s| s["done"] == false));
+}
+
+#[test]
+fn replay_walks_toy_montezuma_into_a_trap() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "toy-montezuma",
+        "--warmup",
+        "0",
+        "--actions",
+        "1,1,1,1,1,2",
+        "--json",
+    ]);
+    let v = json(&out);
+    assert_eq!(v["return"], 0);
+    let last = &v["steps"][5];
+    assert_eq!(last["embedding"], serde_json::json!([0, 4, 6, 0]));
+    assert_eq!(last["done"], true);
+}
+
+#[test]
+fn replay_warmup_follows_the_seed() {
+    let start = |seed: &str| {
+        let out = dtsil_actor(&[
+            "replay",
+            "--env",
+            "toy-montezuma",
+            "--seed",
+            seed,
+            "--actions",
+            "4",
+            "--json",
+        ]);
+        json(&out)["steps"][0]["embedding"].clone()
+    };
+    assert_eq!(start("7"), start("7"));
+    let starts: std::collections::BTreeSet<String> =
+        (0..10).map(|s| start(&s.to_string()).to_string()).collect();
+    assert!(starts.len() > 1, "{starts:?}");
+}
+
+#[test]
+fn replay_prints_a_table_and_a_text_picture() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--warmup",
+        "0",
+        "--actions",
+        "0,3",
+        "--picture",
+    ]);
+    assert!(out.status.success());
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(stdout.contains("start (1, 11, 0)"), "{stdout}");
+    assert!(stdout.contains("(2, 10, 0)"), "{stdout}");
+    assert!(stdout.contains("return 0 after 2 steps"), "{stdout}");
+    assert!(stdout.contains("\n#*@.....#"), "{stdout}");
+    assert!(stdout.contains("\n#S.....A#"), "{stdout}");
+}
+
+#[test]
+fn an_action_after_the_episode_ended_is_an_error() {
+    let actions = format!("{KDT_ROUTE},4");
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--warmup",
+        "0",
+        "--actions",
+        &actions,
+        "--json",
+    ]);
+    assert!(out.stdout.is_empty());
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(message.contains("t = 28"), "{message}");
+    assert!(
+        message.contains("already ended after 28 steps"),
+        "{message}"
+    );
+}
+
+#[test]
+fn an_invalid_action_is_an_error() {
+    let out = dtsil_actor(&["replay", "--env", "toy-montezuma", "--actions", "1,7"]);
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(
+        message.contains("action 7 is not valid here; use discrete actions 0..=4"),
+        "{message}"
+    );
+}
+
+#[test]
+fn command_line_mistakes_exit_2_with_one_line() {
+    for args in [
+        &["replay", "--env", "pong", "--actions", "1"][..],
+        &["replay", "--env", "toy-montezuma"],
+        &["replay", "--env", "toy-montezuma", "--actions", "1,up"],
+        &[
+            "replay",
+            "--env",
+            "toy-montezuma",
+            "--actions",
+            "1",
+            "--seed",
+            "x",
+        ],
+        &["fly"],
+        &[],
+    ] {
+        let (code, message) = failure(&dtsil_actor(args));
+        assert_eq!(code, 2, "{args:?}: {message}");
+    }
+    let (_, message) = failure(&dtsil_actor(&["replay", "--env", "pong", "--actions", "1"]));
+    assert!(
+        message.contains("valid names are: key-door-treasure, toy-montezuma"),
+        "{message}"
+    );
+}
+
+#[test]
+fn a_malformed_map_names_file_line_and_column() {
+    let map = Path::new(env!("CARGO_TARGET_TMPDIR")).join("ragged_kdt.txt");
+    std::fs::write(&map, "#####\n#S..#\n#..#\n").unwrap();
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--map",
+        map.to_str().unwrap(),
+        "--actions",
+        "1",
+    ]);
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(
+        message.contains(&format!("{}:3:5: row has 4 cells", map.display())),
+        "{message}"
+    );
+}
+
+#[test]
+fn png_writes_a_picture_of_the_trajectory() {
+    let png = Path::new(env!("CARGO_TARGET_TMPDIR")).join("replay_kdt.png");
+    let _ = std::fs::remove_file(&png);
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--warmup",
+        "0",
+        "--actions",
+        KDT_ROUTE,
+        "--png",
+        png.to_str().unwrap(),
+        "--json",
+    ]);
+    json(&out);
+    let picture = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(picture.dimensions(), (17 * 32, 13 * 32));
+
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--actions",
+        "1",
+        "--png",
+        "/no/such/dir/x.png",
+    ]);
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(
+        message.contains("cannot write picture /no/such/dir/x.png"),
+        "{message}"
+    );
+}
+
+#[test]
+fn help_works() {
+    let out = dtsil_actor(&["replay", "--help"]);
+    assert!(out.status.success());
+    let help = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        help.contains("--actions") && help.contains("--warmup"),
+        "{help}"
+    );
+}
