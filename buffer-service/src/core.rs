@@ -20,6 +20,8 @@ pub struct BufferCore {
     pub unsynced: u64,
     /// Messages taken per episode sender, for their flushes.
     received: HashMap<u128, u64>,
+    /// Sync mode: episodes waiting for their round's commit, with their encoded bodies.
+    held: Vec<(Episode, Vec<u8>)>,
 }
 
 impl BufferCore {
@@ -30,12 +32,29 @@ impl BufferCore {
             rejected: BTreeMap::new(),
             unsynced: 0,
             received: HashMap::new(),
+            held: Vec::new(),
         }
     }
 
     /// Counts a message taken from `sender`, whatever becomes of it.
     pub fn note_received(&mut self, sender: u128) {
         *self.received.entry(sender).or_default() += 1;
+    }
+
+    /// Holds a sync-mode episode back until its round is committed.
+    pub fn hold(&mut self, episode: Episode, body: &[u8]) {
+        self.held.push((episode, body.to_vec()));
+    }
+
+    /// Takes the held episodes of rounds ≤ `round`, in (actor, env, episode) order, so that
+    /// the buffer grows the same way whatever order the actors' messages came in.
+    pub fn take_committed(&mut self, round: u64) -> Vec<(Episode, Vec<u8>)> {
+        let (mut due, rest): (Vec<_>, Vec<_>) = std::mem::take(&mut self.held)
+            .into_iter()
+            .partition(|(ep, _)| ep.header.round.is_some_and(|r| r <= round));
+        self.held = rest;
+        due.sort_by_key(|(ep, _)| (ep.header.actor, ep.header.env, ep.header.episode));
+        due
     }
 
     /// Checks an episode against the run (one embedding dimension, finite numbers).
@@ -101,12 +120,16 @@ impl BufferCore {
                 batch,
                 window,
                 lookahead,
+                align,
             } => BufferResponse::SlBatch(sampling::sl_batch(
                 b,
                 &self.config,
                 (*batch).min(MAX_SL_BATCH) as usize,
-                *window as usize,
-                *lookahead as usize,
+                sampling::WindowShape {
+                    window: *window as usize,
+                    lookahead: *lookahead as usize,
+                    align: *align as usize,
+                },
                 &mut ChaCha8Rng::seed_from_u64(*seed),
             )),
             BufferRequest::Stats => BufferResponse::Stats(self.stats()),
@@ -123,6 +146,10 @@ impl BufferCore {
             }
             BufferRequest::Received { sender } => {
                 BufferResponse::Received(self.received.get(sender).copied().unwrap_or(0))
+            }
+            // Committing changes the buffer and its log: the service does it.
+            BufferRequest::Commit { .. } => {
+                BufferResponse::Error("commit is handled by the live service only".into())
             }
         }
     }

@@ -79,19 +79,34 @@ fn sample_entry(
     Some((mode, i))
 }
 
+/// The shape of the windows of an SL batch.
+#[derive(Debug, Clone, Copy)]
+pub struct WindowShape {
+    /// Most actions per window.
+    pub window: usize,
+    /// Embeddings past the last action.
+    pub lookahead: usize,
+    /// Windows start at multiples of this.
+    pub align: usize,
+}
+
 /// Windows of stored trajectories for the supervised objective (Eq. 3): the trajectories are
-/// drawn as Alg. 3 draws demonstrations, each window starts uniformly within its trajectory
-/// and holds up to `window` actions, its embeddings running on `lookahead` further states
-/// (the demonstration chunk ahead of the last action) where the trajectory has them.
+/// drawn as Alg. 3 draws demonstrations, each window starts at a uniformly drawn multiple of
+/// `align` within its trajectory and holds up to `window` actions, its embeddings running on
+/// `lookahead` further states (the demonstration chunk ahead) where the trajectory has them.
 pub fn sl_batch(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
     batch: usize,
-    window: usize,
-    lookahead: usize,
+    shape: WindowShape,
     rng: &mut impl Rng,
 ) -> Vec<SlWindow> {
-    let window = window.max(1);
+    let WindowShape {
+        window,
+        lookahead,
+        align,
+    } = shape;
+    let (window, align) = (window.max(1), align.max(1));
     let mut out = Vec::with_capacity(batch);
     for _ in 0..batch {
         let Some((_, i)) = sample_entry(buffer, config, rng) else {
@@ -99,8 +114,8 @@ pub fn sl_batch(
         };
         let (start, steps) = buffer.trajectory(i);
         let len = steps.len();
-        let w = window.min(len);
-        let s = rng.random_range(0..=len - w);
+        let s = align * rng.random_range(0..=(len - 1) / align);
+        let w = window.min(len - s);
         let embedding_at = |t: usize| {
             if t == 0 {
                 start
@@ -245,18 +260,28 @@ mod tests {
         let steps: Vec<(i32, f32)> = (1..=50).map(|x| (x, 0.0)).collect();
         b.update(&episode(0, &steps));
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let batch = sl_batch(&b, &explore_only(), 16, 8, 10, &mut rng);
-        assert_eq!(batch.len(), 16);
+        let shape = WindowShape {
+            window: 8,
+            lookahead: 2,
+            align: 8,
+        };
+        let batch = sl_batch(&b, &explore_only(), 64, shape, &mut rng);
+        assert_eq!(batch.len(), 64);
+        let mut starts = std::collections::BTreeSet::new();
         for w in batch {
             let len = w.trajectory_len as usize;
             let s = w.start as usize;
-            assert!(w.actions.len() == 8.min(len) && s + w.actions.len() <= len);
+            starts.insert(s);
+            assert_eq!(s % 8, 0);
+            assert_eq!(w.actions.len(), 8.min(len - s));
             assert_eq!(w.embeddings[0], emb(&[s as i32]));
-            assert_eq!(w.embeddings.len(), (s + 8 + 10).min(len) - s + 1);
+            assert_eq!(w.embeddings.len(), (s + 8 + 2).min(len) - s + 1);
             for (k, e) in w.embeddings.iter().enumerate() {
                 assert_eq!(e.values()[0], (s + k) as i32);
             }
         }
+        // Every chunk start of the 50-step trajectory is drawn.
+        assert_eq!(starts.into_iter().collect::<Vec<_>>(), vec![0, 8, 16, 24, 32, 40, 48]);
     }
 
     #[test]

@@ -5,7 +5,7 @@ use crate::core::BufferCore;
 use crate::persist::Store;
 use protocol::config::BufferConfig;
 use protocol::services::Endpoint;
-use protocol::{Episode, RunId, codec};
+use protocol::{BufferRequest, BufferResponse, Episode, RunId, codec};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -75,8 +75,23 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
             }
             snapshot_due |= taken > 0;
             requests
-                .serve(|bytes| core.answer_bytes(bytes))
+                .serve(|bytes| match codec::decode::<BufferRequest>(bytes) {
+                    Ok(BufferRequest::Commit { round }) => {
+                        let answer = match commit(&mut core, &mut store, round) {
+                            Ok(n) => BufferResponse::Committed(n),
+                            Err(e) => {
+                                store_error.get_or_insert(e.clone());
+                                BufferResponse::Error(e)
+                            }
+                        };
+                        codec::encode(&answer)
+                    }
+                    _ => core.answer_bytes(bytes),
+                })
                 .map_err(|e| e.to_string())?;
+            if let Some(e) = store_error.take() {
+                return Err(e);
+            }
             if taken < EPISODES_PER_TURN {
                 break;
             }
@@ -126,10 +141,31 @@ fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), 
             return Ok(());
         }
     };
-    store
-        .append(codec::body(bytes))
-        .map_err(|e| e.to_string())?;
-    core.buffer.update(&episode);
+    if episode.header.round.is_some() {
+        core.hold(episode, codec::body(bytes));
+        return Ok(());
+    }
+    ingest(core, store, &episode, codec::body(bytes))
+}
+
+/// Logs an accepted episode, then applies Alg. 2 to it.
+fn ingest(
+    core: &mut BufferCore,
+    store: &mut Store,
+    episode: &Episode,
+    body: &[u8],
+) -> Result<(), String> {
+    store.append(body).map_err(|e| e.to_string())?;
+    core.buffer.update(episode);
     core.unsynced = store.unsynced();
     Ok(())
+}
+
+/// Sync mode: ingests the held-back episodes of rounds ≤ `round`; returns how many.
+fn commit(core: &mut BufferCore, store: &mut Store, round: u64) -> Result<u64, String> {
+    let due = core.take_committed(round);
+    for (episode, body) in &due {
+        ingest(core, store, episode, body)?;
+    }
+    Ok(due.len() as u64)
 }

@@ -9,14 +9,149 @@ use std::path::Path;
 #[serde(deny_unknown_fields, default)]
 pub struct ExperimentConfig {
     pub run: RunConfig,
+    pub env: EnvConfig,
+    pub actors: ActorsConfig,
+    pub dtsil: DtsilConfig,
+    pub ppo: PpoConfig,
     pub buffer: BufferConfig,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     /// The run seed: every random choice derives from it.
     pub seed: u64,
+    /// Env steps (all actors together) after which the run stops.
+    pub steps: u64,
+    /// The run stops early once the mean return of the last 40 episodes reaches this.
+    pub stop_avg_return: Option<f64>,
+    /// Actors wait for the weights of update k before segment k + 1 (on-policy PPO as in
+    /// the paper, reproducible episode for episode); otherwise they never wait.
+    pub sync: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            steps: 3_000_000,
+            stop_avg_return: None,
+            sync: false,
+        }
+    }
+}
+
+/// The domain (Table 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// `key-door-treasure` or `toy-montezuma`.
+    pub name: String,
+    /// A map file of the domain's format instead of the paper's.
+    pub map: Option<std::path::PathBuf>,
+    /// Random actions before step 0 instead of the domain's number.
+    pub warmup: Option<usize>,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            name: "key-door-treasure".into(),
+            map: None,
+            warmup: None,
+        }
+    }
+}
+
+/// The actor processes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActorsConfig {
+    /// Actor processes (deploy/local.sh's --actors overrides it).
+    pub count: usize,
+    /// Envs one actor process steps in lockstep, with one batched forward pass per step.
+    pub envs: usize,
+    /// T: steps per env in one rollout segment.
+    pub rollout_len: usize,
+}
+
+impl Default for ActorsConfig {
+    fn default() -> Self {
+        Self {
+            count: 2,
+            envs: 16,
+            rollout_len: 32,
+        }
+    }
+}
+
+/// DTSIL's own hyper-parameters (§3.4, §4.1, Table 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DtsilConfig {
+    /// Δt of Eq. 1: how far ahead in the demonstration a visited embedding may be.
+    pub delta_t: usize,
+    /// m: the policy sees m + 1 demonstration embeddings at a time.
+    pub demo_len: usize,
+    /// r^im of Eq. 1.
+    pub imitation_reward: f32,
+    /// β of the SL loss before and after the accuracy threshold (Table 2: 10 → 1).
+    pub sl_beta_start: f32,
+    pub sl_beta_end: f32,
+    pub sl_accuracy_threshold: f32,
+    /// Windows of buffer trajectories per SL batch.
+    pub sl_batch: usize,
+}
+
+impl Default for DtsilConfig {
+    fn default() -> Self {
+        Self {
+            delta_t: 2,
+            demo_len: 10,
+            imitation_reward: 0.1,
+            sl_beta_start: 10.0,
+            sl_beta_end: 1.0,
+            sl_accuracy_threshold: 0.85,
+            sl_batch: 32,
+        }
+    }
+}
+
+/// PPO (Eq. 2), with the official code's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    pub lr: f64,
+    pub clip: f32,
+    pub epochs: usize,
+    pub minibatches: usize,
+    pub gamma: f32,
+    pub lambda: f32,
+    pub entropy_coef: f32,
+    pub value_coef: f32,
+    pub max_grad_norm: f32,
+    /// Rollout segments (of T steps) per update.
+    pub batch_segments: usize,
+    /// Updates between two checkpoints.
+    pub checkpoint_every: u64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            lr: 2.5e-4,
+            clip: 0.1,
+            epochs: 4,
+            minibatches: 4,
+            gamma: 0.99,
+            lambda: 0.95,
+            entropy_coef: 0.01,
+            value_coef: 0.5,
+            max_grad_norm: 0.5,
+            batch_segments: 32,
+            checkpoint_every: 50,
+        }
+    }
 }
 
 /// When Alg. 3 switches from exploration to imitation.
@@ -101,6 +236,54 @@ impl ExperimentConfig {
     }
 
     fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("actors.count", self.actors.count),
+            ("actors.envs", self.actors.envs),
+            ("actors.rollout_len", self.actors.rollout_len),
+            ("dtsil.delta_t", self.dtsil.delta_t),
+            ("dtsil.demo_len", self.dtsil.demo_len),
+            ("dtsil.sl_batch", self.dtsil.sl_batch),
+            ("ppo.epochs", self.ppo.epochs),
+            ("ppo.minibatches", self.ppo.minibatches),
+            ("ppo.batch_segments", self.ppo.batch_segments),
+        ];
+        for (key, value) in positive {
+            if value == 0 {
+                return Err(format!("{key} = 0 is out of range: it must be at least 1"));
+            }
+        }
+        if self.actors.count > crate::services::MAX_ACTORS {
+            return Err(format!(
+                "actors.count = {} is out of range: at most {} actors",
+                self.actors.count,
+                crate::services::MAX_ACTORS
+            ));
+        }
+        if self.dtsil.delta_t > self.dtsil.demo_len {
+            return Err(format!(
+                "dtsil.delta_t = {} is out of range: it must not exceed dtsil.demo_len = {}",
+                self.dtsil.delta_t, self.dtsil.demo_len
+            ));
+        }
+        if self.ppo.minibatches > self.ppo.batch_segments {
+            return Err(format!(
+                "ppo.minibatches = {} is out of range: at most ppo.batch_segments = {}",
+                self.ppo.minibatches, self.ppo.batch_segments
+            ));
+        }
+        let unit = [
+            ("ppo.gamma", self.ppo.gamma),
+            ("ppo.lambda", self.ppo.lambda),
+            ("dtsil.sl_accuracy_threshold", self.dtsil.sl_accuracy_threshold),
+        ];
+        for (key, value) in unit {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(format!("{key} = {value} is out of range: use a value in [0, 1]"));
+            }
+        }
+        if !(self.ppo.lr > 0.0 && self.ppo.lr < 1.0) {
+            return Err(format!("ppo.lr = {} is out of range: use a value in (0, 1)", self.ppo.lr));
+        }
         let b = &self.buffer;
         if !(b.top_fraction > 0.0 && b.top_fraction <= 1.0) {
             return Err(format!(
@@ -180,6 +363,30 @@ mod tests {
         assert!(e.contains("out of range"), "{e}");
         let e = ExperimentConfig::parse("[nonsense]\n").unwrap_err();
         assert!(e.contains("nonsense"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_configs_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                ExperimentConfig::load(&path).unwrap();
+                seen += 1;
+            }
+        }
+        assert!(seen > 0);
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key() {
+        let e = ExperimentConfig::parse("[dtsil]\ndelta_t = 20\n").unwrap_err();
+        assert!(e.contains("dtsil.delta_t"), "{e}");
+        let e = ExperimentConfig::parse("[actors]\nenvs = 0\n").unwrap_err();
+        assert!(e.contains("actors.envs"), "{e}");
+        let e = ExperimentConfig::parse("[ppo]\ngamma = 1.5\n").unwrap_err();
+        assert!(e.contains("ppo.gamma"), "{e}");
     }
 
     #[test]

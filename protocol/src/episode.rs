@@ -91,6 +91,10 @@ pub struct EpisodeHeader {
     pub imitation_success: f32,
     /// Version of the policy weights that acted.
     pub weight_version: u64,
+    /// In sync mode, the round the episode ended in: the buffer holds it back until the
+    /// learner commits that round, so every actor's demonstrations of the next round come
+    /// from the same buffer.
+    pub round: Option<u64>,
 }
 
 /// An episode: the start embedding e_0 and the steps after it, so that

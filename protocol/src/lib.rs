@@ -9,6 +9,7 @@ pub mod config;
 pub mod embedding;
 pub mod episode;
 pub mod messages;
+pub mod rollout;
 pub mod run;
 pub mod services;
 
@@ -18,5 +19,6 @@ pub use episode::{Action, DemoMode, Episode, EpisodeHeader, Rejection, Step};
 pub use messages::{
     Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,
 };
+pub use rollout::{Rollout, RolloutSegment, Weights};
 pub use run::RunId;
 pub use services::{Endpoint, IpcError};

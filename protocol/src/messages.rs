@@ -10,13 +10,15 @@ use std::collections::BTreeMap;
 pub enum BufferRequest {
     /// Alg. 3: a demonstration for a new episode; `seed` makes the draw reproducible.
     Demo { seed: u64 },
-    /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, each with
-    /// `lookahead` embeddings past its last action.
+    /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, starting at a
+    /// multiple of `align` (where the actor's demonstration chunks start when it follows
+    /// perfectly), each with `lookahead` embeddings past its last action.
     SlBatch {
         seed: u64,
         batch: u32,
         window: u32,
         lookahead: u32,
+        align: u32,
     },
     /// The statistics of the buffer.
     Stats,
@@ -29,6 +31,9 @@ pub enum BufferRequest {
     /// How many messages the buffer has taken from episode sender `sender` (accepted or
     /// rejected): a sender flushes by waiting until this reaches what it sent.
     Received { sender: u128 },
+    /// Sync mode: ingest every held-back episode of rounds ≤ `round`, in (actor, env,
+    /// episode) order. Sent by the learner once it has every actor's segments of `round`.
+    Commit { round: u64 },
 }
 
 /// The answer to a [`BufferRequest`], same variant order.
@@ -43,6 +48,8 @@ pub enum BufferResponse {
     Entry(Option<EntryDetail>),
     VisitCounts(Vec<u64>),
     Received(u64),
+    /// Episodes ingested by the commit.
+    Committed(u64),
     /// The request could not be decoded or served; says why.
     Error(String),
 }

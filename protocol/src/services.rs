@@ -3,7 +3,9 @@
 //! Services of a run (all under the run's prefix):
 //! - `dtsil/episodes` (publish-subscribe of bytes): actors → buffer, one message per episode;
 //! - `dtsil/buffer` (request-response of bytes): actors, learner and probe → buffer;
-//! - `dtsil/buffer-wake` (event): whoever sends to the buffer wakes it up.
+//! - `dtsil/buffer-wake` (event): whoever sends to the buffer wakes it up;
+//! - `dtsil/rollouts` (publish-subscribe of bytes): actors → learner, one message per round;
+//! - `dtsil/weights` (publish-subscribe of bytes, latest only): learner → actors.
 //!
 //! QoS is fixed when a service is created and checked when it is opened, so every process
 //! must open it with the same numbers: they live here and nowhere else.
@@ -11,6 +13,7 @@
 use crate::codec;
 use crate::episode::{Episode, Rejection};
 use crate::messages::{BufferRequest, BufferResponse};
+use crate::rollout::{Rollout, Weights};
 use crate::run::RunId;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::client::Client;
@@ -45,6 +48,10 @@ const RETRY_PAUSE: Duration = Duration::from_millis(5);
 const EPISODES: &str = "dtsil/episodes";
 const BUFFER: &str = "dtsil/buffer";
 const BUFFER_WAKE: &str = "dtsil/buffer-wake";
+const ROLLOUTS: &str = "dtsil/rollouts";
+const WEIGHTS: &str = "dtsil/weights";
+/// Rounds that may wait in the learner's queue before actors feel back-pressure.
+const ROLLOUT_QUEUE: usize = 16;
 
 /// Why an inter-process operation failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -205,25 +212,37 @@ impl Endpoint {
         ServiceName::new(service).map_err(iox("service name"))
     }
 
-    fn episodes(&self, create: bool) -> Result<BytesTopic, IpcError> {
-        let builder = self
-            .node
-            .service_builder(&Self::name(EPISODES)?)
+    /// A many-to-one queue that never drops: senders feel back-pressure when it is full.
+    fn queue(&self, service: &'static str, depth: usize) -> Result<BytesTopic, IpcError> {
+        self.node
+            .service_builder(&Self::name(service)?)
             .publish_subscribe::<[u8]>()
             .max_publishers(MAX_NODES)
             .max_subscribers(2)
             .max_nodes(MAX_NODES)
-            .subscriber_max_buffer_size(EPISODE_QUEUE)
-            .subscriber_max_borrowed_samples(EPISODE_QUEUE)
+            .subscriber_max_buffer_size(depth)
+            .subscriber_max_borrowed_samples(depth)
             .history_size(0)
-            .enable_safe_overflow(false);
-        if create {
-            builder
-                .open_or_create()
-                .map_err(iox("opening dtsil/episodes"))
-        } else {
-            builder.open().map_err(|_| self.no_service(EPISODES))
-        }
+            .enable_safe_overflow(false)
+            .open_or_create()
+            .map_err(iox(service))
+    }
+
+    /// The latest weights for every actor: a late subscriber gets the newest at once, a
+    /// slow one skips to the newest.
+    fn weights(&self) -> Result<BytesTopic, IpcError> {
+        self.node
+            .service_builder(&Self::name(WEIGHTS)?)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(2)
+            .max_subscribers(MAX_ACTORS + 8)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(1)
+            .subscriber_max_borrowed_samples(1)
+            .history_size(1)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(iox(WEIGHTS))
     }
 
     fn buffer(&self, create: bool) -> Result<BytesRequests, IpcError> {
@@ -273,12 +292,18 @@ impl Endpoint {
         }
     }
 
-    /// The sending end of `dtsil/episodes` (actors, tools).
-    pub fn episode_sender(&self) -> Result<EpisodeSender<'_>, IpcError> {
+    /// A publisher on a queue that retries until its message is taken (see
+    /// [`ReliablePublisher::send_bytes`]).
+    fn reliable_publisher(
+        &self,
+        service: &'static str,
+        depth: usize,
+        initial_len: usize,
+    ) -> Result<ReliablePublisher<'_>, IpcError> {
         let publisher = self
-            .episodes(true)?
+            .queue(service, depth)?
             .publisher_builder()
-            .initial_max_slice_len(64 * 1024)
+            .initial_max_slice_len(initial_len)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .max_loaned_samples(1)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
@@ -290,28 +315,79 @@ impl Endpoint {
                 }
             })
             .create()
-            .map_err(iox("creating the episode publisher"))?;
-        let notifier = self.wake_notifier()?;
-        let client = self.buffer_client(false)?;
-        Ok(EpisodeSender {
+            .map_err(iox("creating a publisher"))?;
+        Ok(ReliablePublisher {
             endpoint: self,
             publisher,
-            notifier,
-            client,
+            service,
+        })
+    }
+
+    fn receiver(&self, service: &'static str, depth: usize) -> Result<Receiver, IpcError> {
+        let subscriber = self
+            .queue(service, depth)?
+            .subscriber_builder()
+            .buffer_size(depth)
+            .create()
+            .map_err(iox("creating a subscriber"))?;
+        Ok(Receiver { subscriber })
+    }
+
+    /// The sending end of `dtsil/episodes` (actors, tools).
+    pub fn episode_sender(&self) -> Result<EpisodeSender<'_>, IpcError> {
+        Ok(EpisodeSender {
+            publisher: self.reliable_publisher(EPISODES, EPISODE_QUEUE, 64 * 1024)?,
+            notifier: self.wake_notifier()?,
+            client: self.buffer_client(false)?,
             sent: 0,
             scratch: Vec::new(),
         })
     }
 
     /// The receiving end of `dtsil/episodes` (the buffer service).
-    pub fn episode_receiver(&self) -> Result<EpisodeReceiver, IpcError> {
-        let subscriber = self
-            .episodes(true)?
-            .subscriber_builder()
-            .buffer_size(EPISODE_QUEUE)
+    pub fn episode_receiver(&self) -> Result<Receiver, IpcError> {
+        self.receiver(EPISODES, EPISODE_QUEUE)
+    }
+
+    /// The sending end of `dtsil/rollouts` (actors).
+    pub fn rollout_sender(&self) -> Result<RolloutSender<'_>, IpcError> {
+        Ok(RolloutSender {
+            publisher: self.reliable_publisher(ROLLOUTS, ROLLOUT_QUEUE, 64 * 1024)?,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The receiving end of `dtsil/rollouts` (the learner).
+    pub fn rollout_receiver(&self) -> Result<Receiver, IpcError> {
+        self.receiver(ROLLOUTS, ROLLOUT_QUEUE)
+    }
+
+    /// The learner's end of `dtsil/weights`.
+    pub fn weights_publisher(&self) -> Result<WeightsPublisher, IpcError> {
+        let publisher = self
+            .weights()?
+            .publisher_builder()
+            .initial_max_slice_len(1 << 20)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(1)
             .create()
-            .map_err(iox("creating the episode subscriber"))?;
-        Ok(EpisodeReceiver { subscriber })
+            .map_err(iox("creating the weights publisher"))?;
+        Ok(WeightsPublisher {
+            publisher,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// An actor's end of `dtsil/weights`.
+    pub fn weights_subscriber(&self) -> Result<WeightsSubscriber, IpcError> {
+        let subscriber = self
+            .weights()?
+            .subscriber_builder()
+            .buffer_size(1)
+            .history_request(1)
+            .create()
+            .map_err(iox("creating the weights subscriber"))?;
+        Ok(WeightsSubscriber { subscriber })
     }
 
     /// The answering end of `dtsil/buffer` (the buffer service).
@@ -363,10 +439,54 @@ impl Endpoint {
     }
 }
 
-/// Sends episodes to the buffer service; never drops one silently.
-pub struct EpisodeSender<'a> {
+/// A publisher whose messages are never dropped silently: it resends while nobody is
+/// connected and while the receiver's queue stays full.
+struct ReliablePublisher<'a> {
     endpoint: &'a Endpoint,
     publisher: Publisher<Ipc, [u8], ()>,
+    service: &'static str,
+}
+
+impl ReliablePublisher<'_> {
+    /// Sends `bytes` as one message, retrying until a receiver has it or `timeout` passed.
+    fn send_bytes(&self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
+        let started = Instant::now();
+        loop {
+            let sample = self
+                .publisher
+                .loan_slice_uninit(bytes.len())
+                .map_err(iox("loaning a sample"))?
+                .write_from_slice(bytes);
+            match sample.send() {
+                // Zero receivers: the receiver has not connected yet, so the message went
+                // nowhere; send it again rather than lose it.
+                Ok(0) => {}
+                Ok(_) => return Ok(()),
+                Err(iceoryx2::port::SendError::UnableToDeliver) => {}
+                Err(e) => {
+                    return Err(IpcError::Iceoryx(format!(
+                        "sending on {}: {e:?}",
+                        self.service
+                    )));
+                }
+            }
+            if started.elapsed() >= timeout {
+                return Err(self.endpoint.timeout(self.service, started.elapsed()));
+            }
+            if !self.endpoint.keep_running(RETRY_PAUSE) {
+                return Err(IpcError::Terminated);
+            }
+        }
+    }
+
+    fn id(&self) -> u128 {
+        self.publisher.id().value()
+    }
+}
+
+/// Sends episodes to the buffer service; never drops one silently.
+pub struct EpisodeSender<'a> {
+    publisher: ReliablePublisher<'a>,
     notifier: Notifier<Ipc>,
     /// Asks the buffer how much of what was sent it has taken (see [`Self::flush`]).
     client: BufferClient<'a>,
@@ -377,38 +497,12 @@ pub struct EpisodeSender<'a> {
 impl EpisodeSender<'_> {
     /// This sender's id, as the buffer sees it on every message.
     pub fn id(&self) -> u128 {
-        self.publisher.id().value()
+        self.publisher.id()
     }
 
     /// Messages sent so far.
     pub fn sent(&self) -> u64 {
         self.sent
-    }
-
-    /// Waits until the buffer has taken every message sent. A sample lives in the sender's
-    /// shared memory until the receiver takes it, so a process must flush before it exits
-    /// or its last messages die with it.
-    pub fn flush(&mut self, timeout: Duration) -> Result<(), IpcError> {
-        let started = Instant::now();
-        let request = BufferRequest::Received { sender: self.id() };
-        loop {
-            let left = timeout.saturating_sub(started.elapsed());
-            match self.client.request(&request, left)? {
-                BufferResponse::Received(n) if n >= self.sent => return Ok(()),
-                BufferResponse::Received(_) => {}
-                other => {
-                    return Err(IpcError::Iceoryx(format!(
-                        "unexpected answer to a flush: {other:?}"
-                    )));
-                }
-            }
-            if started.elapsed() >= timeout {
-                return Err(self.endpoint.timeout(EPISODES, started.elapsed()));
-            }
-            if !self.endpoint.keep_running(RETRY_PAUSE) {
-                return Err(IpcError::Terminated);
-            }
-        }
     }
 
     /// Sends `episode`, retrying until the buffer service has taken it or `timeout` passed.
@@ -422,55 +516,118 @@ impl EpisodeSender<'_> {
 
     /// Sends raw bytes as one message (also how tests put garbage on the service).
     pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
+        self.publisher.send_bytes(bytes, timeout)?;
+        self.sent += 1;
+        // A wake-up that finds nobody listening is harmless.
+        let _ = self.notifier.notify();
+        Ok(())
+    }
+
+    /// Waits until the buffer has taken every message sent. A sample lives in the sender's
+    /// shared memory until the receiver takes it, so a process must flush before it exits
+    /// or its last messages die with it.
+    pub fn flush(&mut self, timeout: Duration) -> Result<(), IpcError> {
         let started = Instant::now();
+        let endpoint = self.publisher.endpoint;
+        let request = BufferRequest::Received { sender: self.id() };
         loop {
-            let sample = self
-                .publisher
-                .loan_slice_uninit(bytes.len())
-                .map_err(iox("loaning an episode sample"))?
-                .write_from_slice(bytes);
-            match sample.send() {
-                // Zero receivers: the buffer has not connected yet, so the message went
-                // nowhere; send it again rather than lose it.
-                Ok(0) => {}
-                Ok(_) => {
-                    self.sent += 1;
-                    // A wake-up that finds nobody listening is harmless.
-                    let _ = self.notifier.notify();
-                    return Ok(());
+            let left = timeout.saturating_sub(started.elapsed());
+            match self.client.request(&request, left)? {
+                BufferResponse::Received(n) if n >= self.sent => return Ok(()),
+                BufferResponse::Received(_) => {}
+                other => {
+                    return Err(IpcError::Iceoryx(format!(
+                        "unexpected answer to a flush: {other:?}"
+                    )));
                 }
-                Err(iceoryx2::port::SendError::UnableToDeliver) => {}
-                Err(e) => return Err(IpcError::Iceoryx(format!("sending an episode: {e:?}"))),
             }
             if started.elapsed() >= timeout {
-                return Err(self.endpoint.timeout(EPISODES, started.elapsed()));
+                return Err(endpoint.timeout(EPISODES, started.elapsed()));
             }
-            if !self.endpoint.keep_running(RETRY_PAUSE) {
+            if !endpoint.keep_running(RETRY_PAUSE) {
                 return Err(IpcError::Terminated);
             }
         }
     }
 }
 
-/// Takes episodes off `dtsil/episodes`.
-pub struct EpisodeReceiver {
+/// Sends an actor's rounds to the learner; never drops one silently.
+pub struct RolloutSender<'a> {
+    publisher: ReliablePublisher<'a>,
+    scratch: Vec<u8>,
+}
+
+impl RolloutSender<'_> {
+    pub fn send(&mut self, rollout: &Rollout, timeout: Duration) -> Result<(), IpcError> {
+        let mut bytes = std::mem::take(&mut self.scratch);
+        codec::encode_into(rollout, &mut bytes);
+        let result = self.publisher.send_bytes(&bytes, timeout);
+        self.scratch = bytes;
+        result
+    }
+}
+
+/// Takes messages off a queue (`dtsil/episodes`, `dtsil/rollouts`).
+pub struct Receiver {
     subscriber: Subscriber<Ipc, [u8], ()>,
 }
 
-impl EpisodeReceiver {
+impl Receiver {
     /// Hands up to `max` waiting messages (sender id, bytes) to `take`; returns how many.
     pub fn drain(&self, max: usize, mut take: impl FnMut(u128, &[u8])) -> Result<usize, IpcError> {
         let mut count = 0;
         while count < max
-            && let Some(sample) = self
-                .subscriber
-                .receive()
-                .map_err(iox("receiving an episode"))?
+            && let Some(sample) = self.subscriber.receive().map_err(iox("receiving"))?
         {
             take(sample.header().publisher_id().value(), sample.payload());
             count += 1;
         }
         Ok(count)
+    }
+}
+
+/// Publishes the learner's weights; only the newest matters.
+pub struct WeightsPublisher {
+    publisher: Publisher<Ipc, [u8], ()>,
+    scratch: Vec<u8>,
+}
+
+impl WeightsPublisher {
+    pub fn publish(&mut self, weights: &Weights) -> Result<(), IpcError> {
+        codec::encode_into(weights, &mut self.scratch);
+        self.publisher
+            .loan_slice_uninit(self.scratch.len())
+            .map_err(iox("loaning a weights sample"))?
+            .write_from_slice(&self.scratch)
+            .send()
+            .map_err(iox("publishing weights"))?;
+        Ok(())
+    }
+}
+
+/// An actor's view of the learner's weights.
+pub struct WeightsSubscriber {
+    subscriber: Subscriber<Ipc, [u8], ()>,
+}
+
+impl WeightsSubscriber {
+    /// The newest weights published since the last call, if any; garbage is skipped.
+    pub fn latest(&self) -> Result<Option<Weights>, IpcError> {
+        let mut newest: Option<Weights> = None;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(iox("receiving weights"))?
+        {
+            match codec::decode::<Weights>(sample.payload()) {
+                Ok(w) if newest.as_ref().is_none_or(|n| w.version > n.version) => {
+                    newest = Some(w)
+                }
+                Ok(_) => {}
+                Err(why) => tracing::warn!("dropped a weights message: {why}"),
+            }
+        }
+        Ok(newest)
     }
 }
 
