@@ -5,7 +5,9 @@
 //!   §4.3 (Toy Montezuma's Revenge), made by [`env::make_env`].
 //! - [`render`]: pictures of states, trajectories and buffers, as PNG and text.
 //! - [`replay`]: running a list of actions from a seeded reset.
+//! - [`run`]: the actor process of a training run.
 
 pub mod env;
 pub mod render;
 pub mod replay;
+pub mod run;

@@ -17,6 +17,20 @@ struct JsonEpisode {
     header: Option<EpisodeHeader>,
 }
 
+/// One episode as a line of the same format (with its header).
+pub fn to_line(episode: &Episode) -> String {
+    let embeddings: Vec<Embedding> = episode.embeddings().collect();
+    let actions: Vec<Action> = episode.steps.iter().map(|s| s.action).collect();
+    let rewards: Vec<f32> = episode.steps.iter().map(|s| s.reward).collect();
+    serde_json::json!({
+        "embeddings": embeddings,
+        "actions": actions,
+        "rewards": rewards,
+        "header": episode.header,
+    })
+    .to_string()
+}
+
 /// Parses one line (`line_no` counts from 1, for the message).
 pub fn parse_line(text: &str, line_no: usize, dim: Option<usize>) -> Result<Episode, String> {
     let bad = |why: String| format!("line {line_no}: {why}");
@@ -92,6 +106,7 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.starts_with("line 7:"), "{e}");
+        assert_eq!(parse_line(&to_line(&ep), 1, None).unwrap(), ep);
         let e = parse_line("{not json", 3, None).unwrap_err();
         assert!(e.starts_with("line 3:"), "{e}");
         let e = parse_line(

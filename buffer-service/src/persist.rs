@@ -110,34 +110,27 @@ impl Store {
             )));
         }
 
-        let mut offset = log_offset as usize;
-        while offset < bytes.len() {
-            match read_record(&bytes[offset..]) {
-                Ok((episode, used)) => {
-                    buffer.update(&episode);
-                    recovery.log_episodes += 1;
-                    offset += used;
-                }
-                Err(reason) => {
-                    let cut = &bytes[offset..];
-                    let cut_path = dir.join(format!("{LOG_FILE}.cut-at-{offset}"));
-                    fs::write(&cut_path, cut)
-                        .map_err(io_error(&cut_path, "cannot save the cut log tail to"))?;
-                    log.set_len(offset as u64)
-                        .and_then(|_| log.sync_all())
-                        .map_err(io_error(&log_path, "cannot cut the log tail of"))?;
-                    tracing::warn!(
-                        "episode log {}: {reason} at byte {offset}; cut {} bytes (saved to {})",
-                        log_path.display(),
-                        cut.len(),
-                        cut_path.display()
-                    );
-                    recovery.cut_bytes = cut.len() as u64;
-                    recovery.cut_reason = Some(reason);
-                    recovery.cut_file = Some(cut_path);
-                    break;
-                }
-            }
+        let (offset, damage) = for_each_record(&bytes, log_offset as usize, |episode| {
+            buffer.update(&episode);
+            recovery.log_episodes += 1;
+        });
+        if let Some(reason) = damage {
+            let cut = &bytes[offset..];
+            let cut_path = dir.join(format!("{LOG_FILE}.cut-at-{offset}"));
+            fs::write(&cut_path, cut)
+                .map_err(io_error(&cut_path, "cannot save the cut log tail to"))?;
+            log.set_len(offset as u64)
+                .and_then(|_| log.sync_all())
+                .map_err(io_error(&log_path, "cannot cut the log tail of"))?;
+            tracing::warn!(
+                "episode log {}: {reason} at byte {offset}; cut {} bytes (saved to {})",
+                log_path.display(),
+                cut.len(),
+                cut_path.display()
+            );
+            recovery.cut_bytes = cut.len() as u64;
+            recovery.cut_reason = Some(reason);
+            recovery.cut_file = Some(cut_path);
         }
         log.seek(SeekFrom::End(0))
             .map_err(io_error(&log_path, "cannot seek in episode log"))?;
@@ -223,6 +216,46 @@ fn check_log_header(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         )));
     }
     Ok(())
+}
+
+/// Hands every intact record from `offset` on to `take`; returns where the intact records
+/// end and, if they end before the bytes do, why.
+fn for_each_record(
+    bytes: &[u8],
+    mut offset: usize,
+    mut take: impl FnMut(Episode),
+) -> (usize, Option<String>) {
+    while offset < bytes.len() {
+        match read_record(&bytes[offset..]) {
+            Ok((episode, used)) => {
+                take(episode);
+                offset += used;
+            }
+            Err(reason) => return (offset, Some(reason)),
+        }
+    }
+    (offset, None)
+}
+
+/// Reads the episodes of the log in `dir` without changing anything (up to `limit`); a
+/// damaged tail is reported as a warning and left alone.
+pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, StoreError> {
+    let path = dir.join(LOG_FILE);
+    let bytes = fs::read(&path).map_err(io_error(&path, "cannot read episode log"))?;
+    check_log_header(&path, &bytes)?;
+    let mut episodes = Vec::new();
+    let (_, damage) = for_each_record(&bytes, LOG_HEADER_LEN as usize, |ep| {
+        if episodes.len() < limit {
+            episodes.push(ep);
+        }
+    });
+    if let Some(reason) = damage {
+        tracing::warn!(
+            "episode log {}: {reason}; read the records before it",
+            path.display()
+        );
+    }
+    Ok(episodes)
 }
 
 /// One record: (episode, bytes used), or why the bytes are not a whole, intact record.

@@ -281,7 +281,10 @@ mod tests {
             }
         }
         // Every chunk start of the 50-step trajectory is drawn.
-        assert_eq!(starts.into_iter().collect::<Vec<_>>(), vec![0, 8, 16, 24, 32, 40, 48]);
+        assert_eq!(
+            starts.into_iter().collect::<Vec<_>>(),
+            vec![0, 8, 16, 24, 32, 40, 48]
+        );
     }
 
     #[test]

@@ -274,15 +274,23 @@ impl ExperimentConfig {
         let unit = [
             ("ppo.gamma", self.ppo.gamma),
             ("ppo.lambda", self.ppo.lambda),
-            ("dtsil.sl_accuracy_threshold", self.dtsil.sl_accuracy_threshold),
+            (
+                "dtsil.sl_accuracy_threshold",
+                self.dtsil.sl_accuracy_threshold,
+            ),
         ];
         for (key, value) in unit {
             if !(0.0..=1.0).contains(&value) {
-                return Err(format!("{key} = {value} is out of range: use a value in [0, 1]"));
+                return Err(format!(
+                    "{key} = {value} is out of range: use a value in [0, 1]"
+                ));
             }
         }
         if !(self.ppo.lr > 0.0 && self.ppo.lr < 1.0) {
-            return Err(format!("ppo.lr = {} is out of range: use a value in (0, 1)", self.ppo.lr));
+            return Err(format!(
+                "ppo.lr = {} is out of range: use a value in (0, 1)",
+                self.ppo.lr
+            ));
         }
         let b = &self.buffer;
         if !(b.top_fraction > 0.0 && b.top_fraction <= 1.0) {

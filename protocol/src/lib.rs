@@ -11,6 +11,7 @@ pub mod episode;
 pub mod messages;
 pub mod rollout;
 pub mod run;
+pub mod seed;
 pub mod services;
 
 pub use codec::PROTOCOL_VERSION;

@@ -620,9 +620,7 @@ impl WeightsSubscriber {
             .map_err(iox("receiving weights"))?
         {
             match codec::decode::<Weights>(sample.payload()) {
-                Ok(w) if newest.as_ref().is_none_or(|n| w.version > n.version) => {
-                    newest = Some(w)
-                }
+                Ok(w) if newest.as_ref().is_none_or(|n| w.version > n.version) => newest = Some(w),
                 Ok(_) => {}
                 Err(why) => tracing::warn!("dropped a weights message: {why}"),
             }

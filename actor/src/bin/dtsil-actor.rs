@@ -23,6 +23,24 @@ struct Cli {
 enum Command {
     /// Run a list of actions from a seeded reset and print every step and the return.
     Replay(ReplayArgs),
+    /// Act in a training run: step envs, follow demonstrations, send episodes and rollouts.
+    Run(RunArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Run id (the iceoryx2 prefix of the run's services).
+    #[arg(long)]
+    run: protocol::RunId,
+    /// Experiment config (TOML).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override a config value, e.g. --set actors.envs=8 (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    overrides: Vec<String>,
+    /// This actor's number, 0 … actors.count − 1 (it seeds the actor's envs).
+    #[arg(long, default_value_t = 0)]
+    actor_id: u32,
 }
 
 #[derive(Args)]
@@ -80,6 +98,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Replay(args) => replay_command(args),
+        Command::Run(args) => run_command(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -98,7 +117,9 @@ fn command_line_error(e: clap::Error) -> ExitCode {
         return ExitCode::SUCCESS;
     }
     if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
-        eprintln!("error: no subcommand given; use `dtsil-actor replay` (see dtsil-actor --help)");
+        eprintln!(
+            "error: no subcommand given; use `dtsil-actor replay` or `dtsil-actor run` (see dtsil-actor --help)"
+        );
         return ExitCode::from(2);
     }
     let rendered = e.render().to_string();
@@ -111,6 +132,13 @@ fn command_line_error(e: clap::Error) -> ExitCode {
     let message = message.strip_prefix("error: ").unwrap_or(&message);
     eprintln!("error: {message} (see dtsil-actor --help)");
     ExitCode::from(2)
+}
+
+fn run_command(args: RunArgs) -> Result<(), String> {
+    protocol::cli::init_logging();
+    let config =
+        protocol::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
+    actor::run::run_actor(&args.run, &config, args.actor_id)
 }
 
 fn replay_command(args: ReplayArgs) -> Result<(), String> {

@@ -84,6 +84,15 @@ enum Command {
         #[arg(long, default_value_t = 30.0)]
         timeout_s: f64,
     },
+    /// Print the logged episodes of a data directory as JSON lines (the `ingest` format with
+    /// each episode's header), in the order the buffer took them.
+    Dump {
+        /// The buffer's data directory (e.g. runs/RUN/buffer).
+        data_dir: PathBuf,
+        /// Print at most this many episodes.
+        #[arg(long)]
+        limit: Option<usize>,
+    },
     /// Remove what a stopped run left in shared memory (after a crash, or at the end).
     Cleanup {
         #[arg(long)]
@@ -118,6 +127,19 @@ fn main() -> ExitCode {
             run,
             timeout_s,
         } => send(&file, &run, Duration::from_secs_f64(timeout_s)),
+        Command::Dump { data_dir, limit } => {
+            let episodes =
+                buffer_service::persist::read_log(&data_dir, limit.unwrap_or(usize::MAX))
+                    .map_err(|e| e.to_string())?;
+            let mut out = std::io::stdout().lock();
+            for episode in &episodes {
+                use std::io::Write;
+                if writeln!(out, "{}", jsonl::to_line(episode)).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        }
         Command::Cleanup { run } => {
             let removed = services::clean_up_run(&run).map_err(|e| e.to_string())?;
             println!("run '{run}': removed the resources of {removed} dead process(es)");

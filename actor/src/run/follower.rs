@@ -1,0 +1,199 @@
+//! Following a demonstration (§3.4, §4.1): the imitation reward of Eq. 1, the soft-order
+//! index u, and the chunks of m + 1 embeddings the policy sees.
+
+use protocol::Embedding;
+
+/// f(·) of Eq. 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RewardShaping {
+    /// f(r) = 2·clip(r, −1, 1), the grid domains and Atari.
+    Clip2,
+    /// f(r) = r, MuJoCo.
+    Identity,
+}
+
+impl RewardShaping {
+    pub fn apply(self, r: f32) -> f32 {
+        match self {
+            RewardShaping::Clip2 => 2.0 * r.clamp(-1.0, 1.0),
+            RewardShaping::Identity => r,
+        }
+    }
+}
+
+/// The constants of Eq. 1 and §4.1.
+#[derive(Debug, Clone, Copy)]
+pub struct FollowRules {
+    /// Δt: how far ahead of u a visited embedding may be.
+    pub delta_t: usize,
+    /// m: a chunk holds m + 1 embeddings.
+    pub m: usize,
+    /// r^im.
+    pub imitation_reward: f32,
+    pub shaping: RewardShaping,
+}
+
+/// What one step did to the follower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Followed {
+    /// r^DTSIL_t of Eq. 1.
+    pub reward: f32,
+    /// The policy now sees the next chunk (its GRU state is reset).
+    pub chunk_switched: bool,
+    /// The last embedding of the demonstration was reached: from here on the agent
+    /// explores with random actions.
+    pub completed: bool,
+}
+
+/// One env's progress along its demonstration g = {e_0, …, e_|g|}.
+#[derive(Debug, Clone)]
+pub struct DemoFollower {
+    demo: Vec<Embedding>,
+    /// Index of the last visited demonstration embedding; −1 before the first.
+    u: isize,
+    chunk_start: usize,
+    rules: FollowRules,
+}
+
+impl DemoFollower {
+    /// Follows `demo`; an empty one is §4.1's all-zero demonstration of an empty buffer,
+    /// which is never matched and never completed.
+    pub fn new(demo: Vec<Embedding>, rules: FollowRules) -> Self {
+        Self {
+            demo,
+            u: -1,
+            chunk_start: 0,
+            rules,
+        }
+    }
+
+    pub fn demo(&self) -> &[Embedding] {
+        &self.demo
+    }
+
+    /// Eq. 1: r^DTSIL_t = f(r_t) + r^im if e_{t+1} = e^g_{u+j} for some 1 ≤ j ≤ Δt (then
+    /// u ← u + j), else 0. Then §4.1's chunking: once u is within the last Δt + 1
+    /// positions of the current chunk, the next chunk starts at u.
+    pub fn observe(&mut self, next: &Embedding, env_reward: f32) -> Followed {
+        let mut followed = Followed {
+            reward: 0.0,
+            chunk_switched: false,
+            completed: false,
+        };
+        if self.is_complete() {
+            return followed;
+        }
+        let hit = (1..=self.rules.delta_t).find(|&j| {
+            let i = self.u + j as isize;
+            i >= 0 && (i as usize) < self.demo.len() && self.demo[i as usize] == *next
+        });
+        if let Some(j) = hit {
+            self.u += j as isize;
+            followed.reward = self.rules.shaping.apply(env_reward) + self.rules.imitation_reward;
+            followed.completed = self.is_complete();
+            let u = self.u as usize;
+            let window_end = self.chunk_start + self.rules.m;
+            if !followed.completed && u + self.rules.delta_t >= window_end && u <= window_end {
+                self.chunk_start = u;
+                followed.chunk_switched = true;
+            }
+        }
+        followed
+    }
+
+    /// u = |g|: the whole demonstration has been visited.
+    pub fn is_complete(&self) -> bool {
+        !self.demo.is_empty() && self.u == self.demo.len() as isize - 1
+    }
+
+    /// The chunk the policy sees: m + 1 embeddings from the chunk start, `None` where the
+    /// demonstration has ended (zero-padded by the caller) or is the all-zero one.
+    pub fn chunk(&self) -> impl Iterator<Item = Option<&Embedding>> + '_ {
+        (self.chunk_start..=self.chunk_start + self.rules.m).map(|i| self.demo.get(i))
+    }
+
+    /// The imitation success ratio u/|g| (0 without a demonstration).
+    pub fn success_ratio(&self) -> f32 {
+        if self.demo.len() < 2 {
+            return 0.0;
+        }
+        self.u.max(0) as f32 / (self.demo.len() - 1) as f32
+    }
+
+    /// The demonstration's last embedding.
+    pub fn target(&self) -> Option<Embedding> {
+        self.demo.last().copied()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn e(x: i32) -> Embedding {
+        Embedding::new(&[x]).unwrap()
+    }
+
+    fn rules(delta_t: usize, m: usize) -> FollowRules {
+        FollowRules {
+            delta_t,
+            m,
+            imitation_reward: 0.1,
+            shaping: RewardShaping::Clip2,
+        }
+    }
+
+    #[test]
+    fn eq1_rewards_soft_order_matches_within_delta_t() {
+        // Fig. 2's example: Δt = 4.
+        let demo: Vec<_> = (0..8).map(e).collect();
+        let mut f = DemoFollower::new(demo, rules(4, 10));
+        // e_1 = g_2 (j = 3 from u = −1): matched.
+        let r = f.observe(&e(2), 0.0);
+        assert!((r.reward - 0.1).abs() < 1e-6);
+        // Off the demonstration: 0, and u stays.
+        assert_eq!(f.observe(&e(42), 5.0).reward, 0.0);
+        // g_7 is 5 ahead of u = 2: beyond Δt.
+        assert_eq!(f.observe(&e(7), 0.0).reward, 0.0);
+        // g_6 is within Δt; the env reward is clipped and doubled.
+        let r = f.observe(&e(6), 3.0);
+        assert!((r.reward - 2.1).abs() < 1e-6);
+        assert!(!r.completed);
+        let r = f.observe(&e(7), -0.25);
+        assert!((r.reward - (-0.5 + 0.1)).abs() < 1e-6);
+        assert!(r.completed && f.is_complete());
+        assert_eq!(f.success_ratio(), 1.0);
+        // After completion nothing is rewarded.
+        assert_eq!(f.observe(&e(7), 1.0).reward, 0.0);
+    }
+
+    #[test]
+    fn chunks_switch_when_u_nears_the_chunk_end_and_pad_at_the_end() {
+        // m = 10, Δt = 2: following exactly, chunks start at 0, 8, 16, …
+        let demo: Vec<_> = (0..20).map(e).collect();
+        let mut f = DemoFollower::new(demo, rules(2, 10));
+        let mut starts = vec![0];
+        for t in 1..20 {
+            let r = f.observe(&e(t), 0.0);
+            if r.chunk_switched {
+                starts.push(t);
+            }
+        }
+        assert_eq!(starts, vec![0, 8, 16]);
+        assert!(f.is_complete());
+        let chunk: Vec<_> = f.chunk().collect();
+        assert_eq!(chunk.len(), 11);
+        assert_eq!(chunk[0], Some(&e(16)));
+        assert_eq!(chunk[3], Some(&e(19)));
+        assert!(chunk[4..].iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn the_empty_demonstration_is_never_matched() {
+        let mut f = DemoFollower::new(Vec::new(), rules(2, 10));
+        assert_eq!(f.observe(&e(0), 1.0).reward, 0.0);
+        assert!(!f.is_complete());
+        assert!(f.chunk().all(|c| c.is_none()));
+        assert_eq!(f.success_ratio(), 0.0);
+    }
+}

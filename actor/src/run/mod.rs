@@ -1,0 +1,7 @@
+//! The actor process: demonstrations followed (Eq. 1, §4.1), episodes and rollouts sent.
+
+pub mod follower;
+mod slot;
+pub mod worker;
+
+pub use worker::run_actor;

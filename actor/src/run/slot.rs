@@ -1,0 +1,139 @@
+//! One env of an actor process with everything that follows it through an episode: its RNG,
+//! its demonstration, the policy's GRU state, the episode and the rollout segment so far.
+
+use super::follower::{DemoFollower, FollowRules};
+use crate::env::Env;
+use protocol::{Action, DemoMode, Embedding, Episode, EpisodeHeader, RolloutSegment, Step};
+use rand_chacha::ChaCha8Rng;
+
+/// Who chooses the env's actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// π, conditioned on the demonstration; steps go into PPO rollouts.
+    Policy,
+    /// Uniformly random, after the demonstration was completed (§3.4); kept out of PPO.
+    Random,
+}
+
+pub struct Slot {
+    pub env: Box<dyn Env>,
+    pub rng: ChaCha8Rng,
+    pub follower: DemoFollower,
+    pub demo_mode: DemoMode,
+    pub mode: Mode,
+    /// The demo chunk's features, (m + 1) × F, zero rows where padded.
+    pub chunk_features: Vec<f32>,
+    /// The policy's encoding of the chunk (the demo GRU's states and attention keys).
+    pub demo_encoding: Vec<f32>,
+    /// The chunk changed and must be encoded before the next step.
+    pub needs_encoding: bool,
+    /// The agent GRU state before the next step.
+    pub h: Vec<f32>,
+    /// The GRU state is zeroed before the next step (episode start, chunk switch).
+    pub reset_next: bool,
+    pub episode: Episode,
+    pub episodes_done: u64,
+    pub segment: RolloutSegment,
+    /// Index of the current chunk in `segment.chunks`, once a step of this segment used it.
+    pub segment_chunk: Option<u16>,
+}
+
+impl Slot {
+    /// Fills `chunk_features` from the follower's current chunk.
+    pub fn load_chunk(&mut self, feature_dim: usize) {
+        self.chunk_features.clear();
+        let mut row = vec![0.0; feature_dim];
+        for e in self.follower.chunk() {
+            match e {
+                Some(e) => self.env.features(e, &mut row),
+                None => row.fill(0.0),
+            }
+            self.chunk_features.extend_from_slice(&row);
+        }
+        self.needs_encoding = true;
+        self.segment_chunk = None;
+        self.reset_next = true;
+    }
+
+    /// Starts a new episode: seeded reset (with the domain's warm-up) and a new
+    /// demonstration to follow.
+    pub fn begin_episode(
+        &mut self,
+        reset_seed: u64,
+        demo: Option<(DemoMode, Vec<Embedding>)>,
+        rules: FollowRules,
+        header: EpisodeHeader,
+        feature_dim: usize,
+    ) {
+        let start = self.env.reset(reset_seed);
+        let (demo_mode, demo) = demo.unwrap_or((DemoMode::None, Vec::new()));
+        self.follower = DemoFollower::new(demo, rules);
+        self.demo_mode = demo_mode;
+        self.mode = Mode::Policy;
+        self.episode = Episode {
+            header,
+            start,
+            steps: Vec::with_capacity(self.env.time_limit()),
+        };
+        self.load_chunk(feature_dim);
+    }
+
+    /// Records one env step in the episode.
+    pub fn record_step(&mut self, action: Action, reward: f32, embedding: Embedding) {
+        self.episode.steps.push(Step {
+            action,
+            reward,
+            embedding,
+        });
+    }
+
+    /// The finished episode, with its header completed.
+    pub fn finish_episode(&mut self, weight_version: u64, round: Option<u64>) -> Episode {
+        let mut episode = std::mem::replace(
+            &mut self.episode,
+            Episode {
+                header: EpisodeHeader::default(),
+                start: self.env.embedding(),
+                steps: Vec::new(),
+            },
+        );
+        episode.header.demo_target = self.follower.target();
+        episode.header.demo_mode = self.demo_mode;
+        episode.header.imitation_success = self.follower.success_ratio();
+        episode.header.weight_version = weight_version;
+        episode.header.round = round;
+        self.episodes_done += 1;
+        episode
+    }
+
+    /// The segment's index of the chunk in force, adding the chunk on first use.
+    pub fn chunk_index(&mut self) -> u16 {
+        match self.segment_chunk {
+            Some(i) => i,
+            None => {
+                self.segment.chunks.push(self.chunk_features.clone());
+                let i = (self.segment.chunks.len() - 1) as u16;
+                self.segment_chunk = Some(i);
+                i
+            }
+        }
+    }
+
+    /// Starts the next round's segment; the GRU state carries over as its h0.
+    pub fn next_segment(&mut self, env_index: u32) -> RolloutSegment {
+        let h0 = if self.reset_next {
+            vec![0.0; self.h.len()]
+        } else {
+            self.h.clone()
+        };
+        self.segment_chunk = None;
+        std::mem::replace(
+            &mut self.segment,
+            RolloutSegment {
+                env: env_index,
+                h0,
+                ..RolloutSegment::default()
+            },
+        )
+    }
+}

@@ -1,0 +1,390 @@
+//! The actor process (DESIGN §5): K envs stepped in lockstep with one batched forward pass
+//! per step, demonstrations from the buffer at every episode start, Eq. 1's reward,
+//! episodes to the buffer, one rollout per round to the learner, newest weights between
+//! rounds.
+
+use super::follower::{FollowRules, RewardShaping};
+use super::slot::{Mode, Slot};
+use crate::env::{ActionSpace, make_env};
+use policy::Inference;
+use protocol::config::ExperimentConfig;
+use protocol::seed::{self, stream};
+use protocol::services::{BufferClient, Endpoint, WeightsSubscriber};
+use protocol::{
+    Action, BufferRequest, BufferResponse, DemoMode, Embedding, EpisodeHeader, Rollout, RunId,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::{Duration, Instant};
+
+/// How long a message to the buffer or the learner may take before the actor gives up.
+const IPC_TIMEOUT: Duration = Duration::from_secs(60);
+/// How long an actor waits for the learner's first weights.
+const FIRST_WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// Runs actor `actor_id` of `run` until a termination signal.
+pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Result<(), String> {
+    let endpoint = Endpoint::join(run, &format!("actor-{actor_id}")).map_err(|e| e.to_string())?;
+    let mut episodes = endpoint.episode_sender().map_err(|e| e.to_string())?;
+    let mut buffer = endpoint.buffer_client(false).map_err(|e| e.to_string())?;
+    let mut rollouts = endpoint.rollout_sender().map_err(|e| e.to_string())?;
+    let weights = endpoint.weights_subscriber().map_err(|e| e.to_string())?;
+
+    let k = config.actors.envs;
+    let t_len = config.actors.rollout_len;
+    let rules = FollowRules {
+        delta_t: config.dtsil.delta_t,
+        m: config.dtsil.demo_len,
+        imitation_reward: config.dtsil.imitation_reward,
+        shaping: RewardShaping::Clip2,
+    };
+    let sync = config.run.sync;
+
+    let (mut inference, mut version) =
+        match wait_for_weights(&endpoint, &weights, None, FIRST_WEIGHTS_TIMEOUT)? {
+            Some(w) => (
+                Inference::from_weights(&w.bytes).map_err(|e| e.to_string())?,
+                w.version,
+            ),
+            None => return Ok(()),
+        };
+    let policy_config = *inference.config();
+    let hidden = policy_config.hidden;
+    let encoding_len = policy_config.demo_encoding_len();
+
+    let mut slots = Vec::with_capacity(k);
+    for env_index in 0..k {
+        let env = make_env(
+            &config.env.name,
+            config.env.map.as_deref(),
+            config.env.warmup,
+        )
+        .map_err(|e| e.to_string())?;
+        let seed = seed::derive(
+            config.run.seed,
+            &[stream::ENV, actor_id as u64, env_index as u64],
+        );
+        slots.push(Slot {
+            env,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            follower: super::follower::DemoFollower::new(Vec::new(), rules),
+            demo_mode: DemoMode::None,
+            mode: Mode::Policy,
+            chunk_features: Vec::new(),
+            demo_encoding: vec![0.0; encoding_len],
+            needs_encoding: true,
+            h: vec![0.0; hidden],
+            reset_next: true,
+            episode: protocol::Episode {
+                header: EpisodeHeader::default(),
+                start: Embedding::default(),
+                steps: Vec::new(),
+            },
+            episodes_done: 0,
+            segment: Default::default(),
+            segment_chunk: None,
+        });
+    }
+    let feature_dim = slots[0].env.feature_dim();
+    if feature_dim != policy_config.feature_dim {
+        return Err(format!(
+            "the learner's policy expects {} features per embedding but env {} gives {feature_dim}: start the learner with the same config",
+            policy_config.feature_dim, config.env.name
+        ));
+    }
+    let n_actions = match slots[0].env.action_space() {
+        ActionSpace::Discrete { n } => n,
+        ActionSpace::Continuous { .. } => {
+            return Err(format!(
+                "env {} has continuous actions; this actor drives discrete ones",
+                config.env.name
+            ));
+        }
+    };
+
+    let mut round: u64 = 0;
+    for (env_index, slot) in slots.iter_mut().enumerate() {
+        let demo = request_demo(&mut buffer, slot)?;
+        let header = header(actor_id, env_index, slot.episodes_done);
+        let reset_seed = slot.rng.random();
+        slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
+        slot.next_segment(env_index as u32);
+    }
+
+    let mut x = vec![0.0f32; k * feature_dim];
+    let mut h = vec![0.0f32; k * hidden];
+    let mut demo = vec![0.0f32; k * encoding_len];
+    let mut out = policy::StepOutput::default();
+    let started = Instant::now();
+    let mut env_steps: u64 = 0;
+    tracing::info!(
+        "actor {actor_id} of run '{run}': {k} envs of {}, rounds of {t_len} steps, {}",
+        config.env.name,
+        if sync { "sync" } else { "async" }
+    );
+
+    while endpoint.keep_running(Duration::ZERO) {
+        let episode_round = sync.then_some(round);
+        for _ in 0..t_len {
+            encode_pending(&inference, &mut slots, feature_dim);
+            gather(&slots, feature_dim, hidden, &mut x, &mut h, &mut demo);
+            inference.step_into(&demo, &h, &x, k, &mut out);
+            for (i, slot) in slots.iter_mut().enumerate() {
+                let logits = &out.logits[i * n_actions as usize..(i + 1) * n_actions as usize];
+                let (action, log_prob) = match slot.mode {
+                    Mode::Policy => sample_categorical(logits, &mut slot.rng),
+                    Mode::Random => (slot.rng.random_range(0..n_actions), 0.0),
+                };
+                let transition = slot
+                    .env
+                    .step(Action::Discrete(action))
+                    .map_err(|e| format!("env {i}: {e}"))?;
+                env_steps += 1;
+                slot.record_step(
+                    Action::Discrete(action),
+                    transition.reward,
+                    transition.embedding,
+                );
+                if slot.mode == Mode::Policy {
+                    let chunk = slot.chunk_index();
+                    let followed = slot
+                        .follower
+                        .observe(&transition.embedding, transition.reward);
+                    let seg = &mut slot.segment;
+                    // x holds the features of e_t, the state this action was taken in.
+                    seg.features
+                        .extend_from_slice(&x[i * feature_dim..(i + 1) * feature_dim]);
+                    seg.chunk.push(chunk);
+                    seg.reset.push(slot.reset_next);
+                    seg.actions.push(action);
+                    seg.log_probs.push(log_prob);
+                    seg.values.push(out.values[i]);
+                    seg.rewards.push(followed.reward);
+                    seg.dones.push(transition.done || followed.completed);
+                    slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
+                    slot.reset_next = false;
+                    if followed.completed {
+                        slot.mode = Mode::Random;
+                    } else if followed.chunk_switched {
+                        slot.load_chunk(feature_dim);
+                    }
+                }
+                if transition.done {
+                    let episode = slot.finish_episode(version, episode_round);
+                    episodes
+                        .send(&episode, IPC_TIMEOUT)
+                        .map_err(|e| e.to_string())?;
+                    let demo = request_demo(&mut buffer, slot)?;
+                    let header = header(actor_id, i, slot.episodes_done);
+                    let reset_seed = slot.rng.random();
+                    slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
+                }
+            }
+        }
+
+        // Bootstrap values: V of each env's state after its last step, by the weights that
+        // acted (before any newer ones are picked up).
+        encode_pending(&inference, &mut slots, feature_dim);
+        gather(&slots, feature_dim, hidden, &mut x, &mut h, &mut demo);
+        inference.step_into(&demo, &h, &x, k, &mut out);
+        let mut segments = Vec::with_capacity(k);
+        for (i, slot) in slots.iter_mut().enumerate() {
+            let last_done = slot.segment.dones.last().copied().unwrap_or(true);
+            slot.segment.bootstrap_value = if last_done || slot.mode == Mode::Random {
+                0.0
+            } else {
+                out.values[i]
+            };
+            segments.push(slot.next_segment(i as u32));
+        }
+        if sync {
+            // Every episode of this round must be in the buffer before the learner commits
+            // the round.
+            episodes.flush(IPC_TIMEOUT).map_err(|e| e.to_string())?;
+        }
+        let rollout = Rollout {
+            actor: actor_id,
+            round,
+            weight_version: version,
+            env_steps: (k * t_len) as u64,
+            segments,
+        };
+        match rollouts.send(&rollout, IPC_TIMEOUT) {
+            Ok(()) => {}
+            Err(protocol::IpcError::Terminated) => break,
+            Err(e) => return Err(e.to_string()),
+        }
+        round += 1;
+
+        let wanted = sync.then_some(round);
+        let timeout = if sync {
+            IPC_TIMEOUT * 10
+        } else {
+            Duration::ZERO
+        };
+        match wait_for_weights(&endpoint, &weights, wanted, timeout)? {
+            Some(w) if w.version > version => {
+                inference
+                    .load_weights(&w.bytes)
+                    .map_err(|e| e.to_string())?;
+                version = w.version;
+            }
+            Some(_) => {}
+            None if sync => break,
+            None => {}
+        }
+    }
+    // Episodes still in shared memory would die with this process.
+    let _ = episodes.flush(Duration::from_secs(5));
+    let secs = started.elapsed().as_secs_f64();
+    tracing::info!(
+        "actor {actor_id} stopped after {round} rounds, {env_steps} env steps ({:.0} steps/s)",
+        env_steps as f64 / secs.max(1e-9)
+    );
+    Ok(())
+}
+
+fn header(actor: u32, env: usize, episode: u64) -> EpisodeHeader {
+    EpisodeHeader {
+        actor,
+        env: env as u32,
+        episode,
+        ..EpisodeHeader::default()
+    }
+}
+
+/// Alg. 3 through the buffer service: a demonstration for the slot's next episode, drawn
+/// with a seed from the slot's own RNG so the draw is reproducible.
+fn request_demo(
+    buffer: &mut BufferClient,
+    slot: &mut Slot,
+) -> Result<Option<(DemoMode, Vec<Embedding>)>, String> {
+    let seed: u64 = slot.rng.random();
+    match buffer
+        .request(&BufferRequest::Demo { seed }, IPC_TIMEOUT)
+        .map_err(|e| e.to_string())?
+    {
+        BufferResponse::Demo(demo) => Ok(demo.map(|d| (d.mode, d.embeddings))),
+        other => Err(format!("the buffer answered a demo request with {other:?}")),
+    }
+}
+
+/// Waits for weights: any (when `at_least` is None and `timeout` is zero, just looks), or
+/// at least version `at_least`. `None` when a termination signal came first.
+fn wait_for_weights(
+    endpoint: &Endpoint,
+    weights: &WeightsSubscriber,
+    at_least: Option<u64>,
+    timeout: Duration,
+) -> Result<Option<protocol::Weights>, String> {
+    let started = Instant::now();
+    let mut newest: Option<protocol::Weights> = None;
+    loop {
+        if let Some(w) = weights.latest().map_err(|e| e.to_string())? {
+            newest = Some(w);
+        }
+        let enough = match (&newest, at_least) {
+            (Some(w), Some(v)) => w.version >= v,
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        if enough || (timeout.is_zero() && at_least.is_none()) {
+            return Ok(newest);
+        }
+        if started.elapsed() >= timeout {
+            return Err(format!(
+                "no weights{} from the learner within {timeout:?}: is dtsil-learner running for this run?",
+                at_least.map_or(String::new(), |v| format!(" of version {v}"))
+            ));
+        }
+        if !endpoint.keep_running(Duration::from_millis(1)) {
+            return Ok(None);
+        }
+    }
+}
+
+/// Encodes, in one batched call, every slot whose chunk changed.
+fn encode_pending(inference: &Inference, slots: &mut [Slot], feature_dim: usize) {
+    let pending: Vec<usize> = (0..slots.len())
+        .filter(|&i| slots[i].needs_encoding)
+        .collect();
+    if pending.is_empty() {
+        return;
+    }
+    let chunk_len = inference.config().demo_len * feature_dim;
+    let mut chunks = Vec::with_capacity(pending.len() * chunk_len);
+    for &i in &pending {
+        chunks.extend_from_slice(&slots[i].chunk_features);
+    }
+    let encoded = inference.encode_demo(&chunks, pending.len());
+    let len = inference.config().demo_encoding_len();
+    for (n, &i) in pending.iter().enumerate() {
+        slots[i]
+            .demo_encoding
+            .copy_from_slice(&encoded[n * len..(n + 1) * len]);
+        slots[i].needs_encoding = false;
+    }
+}
+
+/// Lays the slots' inputs out as the batched forward pass wants them.
+fn gather(
+    slots: &[Slot],
+    feature_dim: usize,
+    hidden: usize,
+    x: &mut [f32],
+    h: &mut [f32],
+    demo: &mut [f32],
+) {
+    let encoding_len = slots[0].demo_encoding.len();
+    for (i, slot) in slots.iter().enumerate() {
+        slot.env.features(
+            &slot.env.embedding(),
+            &mut x[i * feature_dim..(i + 1) * feature_dim],
+        );
+        let hi = &mut h[i * hidden..(i + 1) * hidden];
+        if slot.reset_next {
+            hi.fill(0.0);
+        } else {
+            hi.copy_from_slice(&slot.h);
+        }
+        demo[i * encoding_len..(i + 1) * encoding_len].copy_from_slice(&slot.demo_encoding);
+    }
+}
+
+/// Draws an action from softmax(logits); returns it with its log-probability.
+pub fn sample_categorical(logits: &[f32], rng: &mut ChaCha8Rng) -> (u32, f32) {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let sum: f32 = logits.iter().map(|l| (l - max).exp()).sum();
+    let log_z = max + sum.ln();
+    let mut u = rng.random::<f32>() * sum;
+    let mut chosen = logits.len() - 1;
+    for (a, l) in logits.iter().enumerate() {
+        let p = (l - max).exp();
+        if u < p {
+            chosen = a;
+            break;
+        }
+        u -= p;
+    }
+    (chosen as u32, logits[chosen] - log_z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn categorical_sampling_follows_the_softmax() {
+        let logits = [0.0f32, (3.0f32).ln(), f32::NEG_INFINITY];
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut counts = [0u32; 3];
+        for _ in 0..40_000 {
+            let (a, lp) = sample_categorical(&logits, &mut rng);
+            counts[a as usize] += 1;
+            let p = if a == 0 { 0.25f32 } else { 0.75 };
+            assert!((lp - p.ln()).abs() < 1e-5);
+        }
+        assert_eq!(counts[2], 0);
+        assert!((9_500..10_500).contains(&counts[0]), "{counts:?}");
+    }
+}

@@ -1,0 +1,254 @@
+//! From what actors and buffer send to what the trainer takes: rollout segments become PPO
+//! sequences with their targets (Eq. 2), buffer windows become SL sequences (Eq. 3).
+
+use crate::gae::gae;
+use actor::env::Env;
+use policy::{PpoTargets, SequenceBatch};
+use protocol::{Action, RolloutSegment, SlWindow};
+
+/// The sizes a batch is laid out with.
+#[derive(Debug, Clone, Copy)]
+pub struct Layout {
+    pub feature_dim: usize,
+    /// m + 1 embeddings per demonstration chunk.
+    pub demo_len: usize,
+    pub hidden: usize,
+}
+
+/// A segment with its GAE advantages and returns.
+pub struct Prepared<'a> {
+    pub segment: &'a RolloutSegment,
+    pub advantages: Vec<f32>,
+    pub returns: Vec<f32>,
+}
+
+/// Eq. 2's targets of one segment.
+pub fn prepare(segment: &RolloutSegment, gamma: f32, lambda: f32) -> Prepared<'_> {
+    let (advantages, returns) = gae(
+        &segment.rewards,
+        &segment.values,
+        &segment.dones,
+        segment.bootstrap_value,
+        gamma,
+        lambda,
+    );
+    Prepared {
+        segment,
+        advantages,
+        returns,
+    }
+}
+
+/// Checks a segment's sizes against the layout, so a malformed rollout is rejected before
+/// it reaches the trainer.
+pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> {
+    let n = s.actions.len();
+    let chunk_len = layout.demo_len * layout.feature_dim;
+    let lengths = [
+        s.chunk.len(),
+        s.reset.len(),
+        s.log_probs.len(),
+        s.values.len(),
+        s.rewards.len(),
+        s.dones.len(),
+    ];
+    if lengths.iter().any(|&l| l != n) || s.features.len() != n * layout.feature_dim {
+        return Err("per-step fields of different lengths".into());
+    }
+    if s.h0.len() != layout.hidden {
+        return Err(format!(
+            "h0 has {} floats, expected {}",
+            s.h0.len(),
+            layout.hidden
+        ));
+    }
+    if s.chunks.iter().any(|c| c.len() != chunk_len) {
+        return Err(format!("a demo chunk is not {chunk_len} floats"));
+    }
+    if s.chunk.iter().any(|&c| c as usize >= s.chunks.len()) {
+        return Err("a step points at a missing demo chunk".into());
+    }
+    let finite = s
+        .features
+        .iter()
+        .chain(&s.h0)
+        .chain(&s.log_probs)
+        .chain(&s.values);
+    if !finite.chain(&s.rewards).all(|v| v.is_finite()) || !s.bootstrap_value.is_finite() {
+        return Err("NaN or infinite values".into());
+    }
+    Ok(())
+}
+
+/// B segments padded to the longest, batch-major, with PPO targets.
+pub fn ppo_batch(prepared: &[&Prepared], layout: &Layout) -> (SequenceBatch, PpoTargets) {
+    let b = prepared.len();
+    let t = prepared
+        .iter()
+        .map(|p| p.segment.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let (f, d) = (layout.feature_dim, layout.demo_len);
+    let mut batch = empty_batch(b, t, layout);
+    let mut targets = PpoTargets {
+        old_log_probs: vec![0.0; b * t],
+        advantages: vec![0.0; b * t],
+        returns: vec![0.0; b * t],
+        old_values: vec![0.0; b * t],
+    };
+    for (i, p) in prepared.iter().enumerate() {
+        let s = p.segment;
+        batch.h0[i * layout.hidden..(i + 1) * layout.hidden].copy_from_slice(&s.h0);
+        for step in 0..s.len() {
+            let at = i * t + step;
+            batch.features[at * f..(at + 1) * f]
+                .copy_from_slice(&s.features[step * f..(step + 1) * f]);
+            batch.demo_features[at * d * f..(at + 1) * d * f]
+                .copy_from_slice(&s.chunks[s.chunk[step] as usize]);
+            batch.reset[at] = s.reset[step];
+            batch.actions[at] = s.actions[step];
+            batch.mask[at] = 1.0;
+            targets.old_log_probs[at] = s.log_probs[step];
+            targets.advantages[at] = p.advantages[step];
+            targets.returns[at] = p.returns[step];
+            targets.old_values[at] = s.values[step];
+        }
+    }
+    (batch, targets)
+}
+
+/// SL sequences from buffer windows (Eq. 3): the agent is taken to follow the stored
+/// trajectory exactly, so at step i it stands at the window's i-th embedding, its GRU was
+/// reset at the window start (a chunk start), and the chunk in force is the window's first
+/// m + 1 embeddings (zero rows past the trajectory's end); the target is the stored action.
+pub fn sl_batch(windows: &[SlWindow], env: &dyn Env, layout: &Layout) -> SequenceBatch {
+    let b = windows.len();
+    let t = windows
+        .iter()
+        .map(|w| w.actions.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let (f, d) = (layout.feature_dim, layout.demo_len);
+    let mut batch = empty_batch(b, t, layout);
+    let mut chunk = vec![0.0; d * f];
+    for (i, w) in windows.iter().enumerate() {
+        chunk.fill(0.0);
+        for (row, e) in w.embeddings.iter().take(d).enumerate() {
+            env.features(e, &mut chunk[row * f..(row + 1) * f]);
+        }
+        for (step, action) in w.actions.iter().enumerate() {
+            let at = i * t + step;
+            env.features(
+                &w.embeddings[step],
+                &mut batch.features[at * f..(at + 1) * f],
+            );
+            batch.demo_features[at * d * f..(at + 1) * d * f].copy_from_slice(&chunk);
+            batch.reset[at] = step == 0;
+            batch.actions[at] = match action {
+                Action::Discrete(a) => *a,
+                Action::Continuous(_) => 0,
+            };
+            batch.mask[at] = 1.0;
+        }
+    }
+    batch
+}
+
+fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
+    let (f, d) = (layout.feature_dim, layout.demo_len);
+    SequenceBatch {
+        b,
+        t,
+        demo_features: vec![0.0; b * t * d * f],
+        features: vec![0.0; b * t * f],
+        reset: vec![false; b * t],
+        h0: vec![0.0; b * layout.hidden],
+        actions: vec![0; b * t],
+        mask: vec![0.0; b * t],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use actor::env::make_env;
+    use protocol::Embedding;
+
+    const LAYOUT: Layout = Layout {
+        feature_dim: 3,
+        demo_len: 11,
+        hidden: 4,
+    };
+
+    fn segment(n: usize) -> RolloutSegment {
+        RolloutSegment {
+            env: 0,
+            h0: vec![0.5; 4],
+            chunks: vec![vec![1.0; 33], vec![2.0; 33]],
+            features: (0..n * 3).map(|v| v as f32).collect(),
+            chunk: (0..n).map(|t| (t >= 1) as u16).collect(),
+            reset: (0..n).map(|t| t == 1).collect(),
+            actions: (0..n as u32).collect(),
+            log_probs: vec![-1.0; n],
+            values: vec![0.0; n],
+            rewards: vec![1.0; n],
+            dones: vec![false; n],
+            bootstrap_value: 0.0,
+        }
+    }
+
+    #[test]
+    fn segments_are_padded_and_masked() {
+        let (a, b) = (segment(3), segment(1));
+        check_segment(&a, &LAYOUT).unwrap();
+        let (pa, pb) = (prepare(&a, 0.99, 0.95), prepare(&b, 0.99, 0.95));
+        let (batch, targets) = ppo_batch(&[&pa, &pb], &LAYOUT);
+        assert_eq!((batch.b, batch.t), (2, 3));
+        assert_eq!(batch.mask, vec![1.0, 1.0, 1.0, 1.0, 0.0, 0.0]);
+        assert_eq!(batch.actions[..3], [0, 1, 2]);
+        assert_eq!(batch.features[3..6], [3.0, 4.0, 5.0]);
+        // Step 1 uses the second chunk.
+        assert_eq!(batch.demo_features[33], 2.0);
+        assert_eq!(batch.demo_features[0], 1.0);
+        assert!(batch.reset[1] && !batch.reset[0]);
+        assert_eq!(targets.old_log_probs[4], 0.0);
+        assert!(targets.advantages[0] > targets.advantages[2]);
+    }
+
+    #[test]
+    fn malformed_segments_are_refused() {
+        let mut s = segment(2);
+        s.chunk[1] = 7;
+        assert!(check_segment(&s, &LAYOUT).is_err());
+        let mut s = segment(2);
+        s.rewards[0] = f32::NAN;
+        assert!(check_segment(&s, &LAYOUT).is_err());
+        let mut s = segment(2);
+        s.actions.push(1);
+        assert!(check_segment(&s, &LAYOUT).is_err());
+    }
+
+    #[test]
+    fn sl_windows_become_sequences_following_the_trajectory() {
+        let env = make_env("key-door-treasure", None, Some(0)).unwrap();
+        let e = |x, y| Embedding::new(&[x, y, 0]).unwrap();
+        let window = SlWindow {
+            start: 8,
+            trajectory_len: 12,
+            embeddings: vec![e(1, 11), e(1, 10), e(1, 9), e(1, 8), e(1, 7)],
+            actions: vec![Action::Discrete(0), Action::Discrete(0)],
+        };
+        let batch = sl_batch(&[window], env.as_ref(), &LAYOUT);
+        assert_eq!((batch.b, batch.t), (1, 2));
+        assert_eq!(batch.actions, vec![0, 0]);
+        assert!(batch.reset[0] && !batch.reset[1]);
+        let mut f = [0.0; 3];
+        env.features(&e(1, 10), &mut f);
+        assert_eq!(batch.features[3..6], f);
+        // Chunk rows past the window's embeddings are zero.
+        assert!(batch.demo_features[5 * 3..11 * 3].iter().all(|&v| v == 0.0));
+        assert_eq!(batch.demo_features[..33], batch.demo_features[33..66]);
+    }
+}

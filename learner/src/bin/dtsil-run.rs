@@ -1,0 +1,118 @@
+//! `dtsil-run`: one DTSIL run on this host — buffer service, learner and N actors as
+//! processes, a progress line, a clean stop, `summary.json` and `curves.png` in the run
+//! folder. `deploy/local.sh` builds the binaries and calls it.
+
+use clap::Parser;
+use learner::supervise::{Plan, supervise};
+use protocol::config::ExperimentConfig;
+use protocol::{RunId, cli};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "dtsil-run",
+    version,
+    about = "Run DTSIL on one host: buffer service, learner and N actors (default: Key-Door-Treasure)"
+)]
+struct Cli {
+    /// Experiment config (TOML).
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "configs/key_door_treasure.toml"
+    )]
+    config: PathBuf,
+    /// Override a config value, e.g. --set ppo.lr=1e-4 (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Actor processes [default: the config's actors.count].
+    #[arg(long, conflicts_with = "actors_per_core")]
+    actors: Option<usize>,
+    /// Actor processes per core of this machine.
+    #[arg(long, value_name = "K")]
+    actors_per_core: Option<usize>,
+    /// The run seed [default: the config's run.seed].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Env-step budget [default: the config's run.steps].
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Actors wait for the weights of update k before round k + 1 (reproducible).
+    #[arg(long)]
+    sync: bool,
+    /// The run folder [default: runs/<config>-s<seed>-<time>].
+    #[arg(long, value_name = "DIR")]
+    run_dir: Option<PathBuf>,
+    /// Run id (iceoryx2 prefix) [default: made from the run folder's name].
+    #[arg(long)]
+    run: Option<RunId>,
+}
+
+fn main() -> ExitCode {
+    cli::init_logging();
+    let cli = Cli::parse();
+    cli::run_main(|| {
+        let mut overrides = cli.overrides.clone();
+        if let Some(seed) = cli.seed {
+            overrides.push(format!("run.seed={seed}"));
+        }
+        if let Some(steps) = cli.steps {
+            overrides.push(format!("run.steps={steps}"));
+        }
+        if cli.sync {
+            overrides.push("run.sync=true".into());
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
+            overrides.push(format!("actors.count={n}"));
+        }
+        let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)?;
+        let stem = cli
+            .config
+            .file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy().into_owned());
+        let stamp = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let run_dir = cli.run_dir.clone().unwrap_or_else(|| {
+            PathBuf::from("runs").join(format!("{stem}-s{}-{stamp}", config.run.seed))
+        });
+        let run = match &cli.run {
+            Some(r) => r.clone(),
+            None => run_id_for(&run_dir)?,
+        };
+        let bin_dir = std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(PathBuf::from))
+            .ok_or("cannot find the folder of this executable")?;
+        let plan = Plan {
+            run,
+            run_dir: run_dir.clone(),
+            config,
+            bin_dir,
+        };
+        let summary = supervise(&plan)?;
+        eprintln!("{summary:#}");
+        println!("{}", run_dir.display());
+        Ok(())
+    })
+}
+
+/// A valid run id from the run folder's name (its last 48 usable characters).
+fn run_id_for(run_dir: &std::path::Path) -> Result<RunId, String> {
+    let name: String = run_dir
+        .file_name()
+        .map_or("run".into(), |n| n.to_string_lossy().into_owned())
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    let start = name.len().saturating_sub(protocol::run::MAX_RUN_ID_LEN);
+    name[start..].parse()
+}

@@ -1,0 +1,440 @@
+//! The learner process (DESIGN §6): rollouts in, PPO (Eq. 2) + β·SL (Eq. 3) updates,
+//! weights out after every update, checkpoints, metrics.
+
+use crate::batch::{self, Layout, Prepared};
+use crate::checkpoint::{self, LearnerState};
+use crate::metrics::MetricsLog;
+use crate::schedule::BetaSchedule;
+use actor::env::{ActionSpace, Env, make_env};
+use policy::{PolicyConfig, PpoHyper, TrainStats, Trainer};
+use protocol::config::ExperimentConfig;
+use protocol::seed::{self, stream};
+use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
+use protocol::{
+    BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec,
+};
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const IPC_TIMEOUT: Duration = Duration::from_secs(60);
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+pub const METRICS_FILE: &str = "metrics.jsonl";
+
+/// A segment waiting for an update, with the weight version that acted.
+struct Queued {
+    version: u64,
+    segment: RolloutSegment,
+}
+
+pub struct Learner<'a> {
+    config: ExperimentConfig,
+    env: Box<dyn Env>,
+    layout: Layout,
+    trainer: Trainer,
+    state: LearnerState,
+    buffer: BufferClient<'a>,
+    weights: WeightsPublisher,
+    metrics: MetricsLog,
+    run_dir: PathBuf,
+    started: Instant,
+    steps_at_start: Option<u64>,
+    dropped_segments: u64,
+    rejected_rollouts: u64,
+}
+
+/// The policy shape a config implies (Appendix E with the env's sizes).
+pub fn policy_config(config: &ExperimentConfig, env: &dyn Env) -> Result<PolicyConfig, String> {
+    let n = match env.action_space() {
+        ActionSpace::Discrete { n } => n as usize,
+        ActionSpace::Continuous { .. } => {
+            return Err(format!(
+                "env {} has continuous actions: not supported by this learner",
+                env.name()
+            ));
+        }
+    };
+    let mut pc = PolicyConfig::categorical(env.feature_dim(), n);
+    pc.demo_len = config.dtsil.demo_len + 1;
+    Ok(pc)
+}
+
+/// Runs the learner of `run` until a termination signal; `resume` continues from a
+/// checkpoint.
+pub fn run_learner(
+    run: &RunId,
+    config: ExperimentConfig,
+    run_dir: &Path,
+    resume: Option<&Path>,
+) -> Result<(), String> {
+    std::fs::create_dir_all(run_dir)
+        .map_err(|e| format!("cannot create run folder {}: {e}", run_dir.display()))?;
+    let env = make_env(
+        &config.env.name,
+        config.env.map.as_deref(),
+        config.env.warmup,
+    )
+    .map_err(|e| e.to_string())?;
+    let pc = policy_config(&config, env.as_ref())?;
+    let hyper = PpoHyper {
+        lr: config.ppo.lr,
+        clip: config.ppo.clip,
+        value_coef: config.ppo.value_coef,
+        entropy_coef: config.ppo.entropy_coef,
+        max_grad_norm: config.ppo.max_grad_norm,
+    };
+    let (trainer, state) = match resume {
+        Some(path) => {
+            let state = checkpoint::load(path)?;
+            let trainer = Trainer::from_checkpoint(&state.trainer)
+                .map_err(|e| format!("checkpoint {}: {e}", path.display()))?;
+            if *trainer.config() != pc {
+                return Err(format!(
+                    "checkpoint {} holds a policy for another env or config ({:?}, this config needs {:?})",
+                    path.display(),
+                    trainer.config(),
+                    pc
+                ));
+            }
+            tracing::info!(
+                "resumed from {} at update {}",
+                path.display(),
+                state.updates
+            );
+            (trainer, state)
+        }
+        None => {
+            let seed = seed::derive(config.run.seed, &[stream::POLICY_INIT]);
+            let state = LearnerState {
+                trainer: Vec::new(),
+                updates: 0,
+                round: 0,
+                beta: BetaSchedule {
+                    start: config.dtsil.sl_beta_start,
+                    end: config.dtsil.sl_beta_end,
+                    threshold: config.dtsil.sl_accuracy_threshold,
+                    switched: false,
+                },
+                steps_trained: 0,
+            };
+            (Trainer::new(&pc, seed, hyper), state)
+        }
+    };
+
+    let endpoint = Endpoint::join(run, "learner").map_err(|e| e.to_string())?;
+    let rollouts = endpoint.rollout_receiver().map_err(|e| e.to_string())?;
+    let mut learner = Learner {
+        layout: Layout {
+            feature_dim: pc.feature_dim,
+            demo_len: pc.demo_len,
+            hidden: pc.hidden,
+        },
+        env,
+        trainer,
+        state,
+        buffer: endpoint.buffer_client(false).map_err(|e| e.to_string())?,
+        weights: endpoint.weights_publisher().map_err(|e| e.to_string())?,
+        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE))?,
+        run_dir: run_dir.to_owned(),
+        started: Instant::now(),
+        steps_at_start: None,
+        dropped_segments: 0,
+        rejected_rollouts: 0,
+        config,
+    };
+    learner.publish()?;
+    tracing::info!(
+        "learner of run '{run}' is up ({} mode), weights version {} published",
+        if learner.config.run.sync {
+            "sync"
+        } else {
+            "async"
+        },
+        learner.state.updates
+    );
+
+    let batch_segments = learner.config.ppo.batch_segments;
+    let mut queue: VecDeque<Queued> = VecDeque::new();
+    let mut rounds: BTreeMap<u64, Vec<Rollout>> = BTreeMap::new();
+    while endpoint.keep_running(Duration::ZERO) {
+        let mut arrived = Vec::new();
+        rollouts
+            .drain(64, |_, bytes| arrived.push(codec::decode::<Rollout>(bytes)))
+            .map_err(|e| e.to_string())?;
+        let idle = arrived.is_empty();
+        for rollout in arrived {
+            let Some(rollout) = learner.accept(rollout) else {
+                continue;
+            };
+            if learner.config.run.sync {
+                rounds.entry(rollout.round).or_default().push(rollout);
+            } else {
+                for segment in rollout.segments.into_iter().filter(|s| !s.is_empty()) {
+                    queue.push_back(Queued {
+                        version: rollout.weight_version,
+                        segment,
+                    });
+                }
+                // Actors never wait in async mode; when the learner falls behind, the
+                // oldest segments (the most off-policy) go.
+                while queue.len() > 4 * batch_segments {
+                    queue.pop_front();
+                    learner.dropped_segments += 1;
+                }
+            }
+        }
+
+        if learner.config.run.sync {
+            let round = learner.state.round;
+            if rounds
+                .get(&round)
+                .is_some_and(|r| r.len() >= learner.config.actors.count)
+            {
+                let mut round_rollouts = rounds.remove(&round).unwrap_or_default();
+                round_rollouts.sort_by_key(|r| r.actor);
+                if let Err(e) = learner.commit(round) {
+                    return stopped_or(&endpoint, e, &mut learner);
+                }
+                let batch = round_rollouts
+                    .into_iter()
+                    .flat_map(|r| {
+                        let version = r.weight_version;
+                        r.segments
+                            .into_iter()
+                            .filter(|s| !s.is_empty())
+                            .map(move |segment| Queued { version, segment })
+                    })
+                    .collect();
+                if let Err(e) = learner.update(batch) {
+                    return stopped_or(&endpoint, e, &mut learner);
+                }
+                learner.state.round += 1;
+                continue;
+            }
+        } else if queue.len() >= batch_segments {
+            let batch = queue.drain(..batch_segments).collect();
+            if let Err(e) = learner.update(batch) {
+                return stopped_or(&endpoint, e, &mut learner);
+            }
+            continue;
+        }
+        if idle {
+            endpoint.keep_running(Duration::from_millis(1));
+        }
+    }
+    learner.stop()
+}
+
+/// An update that failed because a termination signal cut its requests short ends the run
+/// cleanly (that update is dropped); any other failure is an error.
+fn stopped_or(endpoint: &Endpoint, error: String, learner: &mut Learner) -> Result<(), String> {
+    if endpoint.keep_running(Duration::ZERO) {
+        Err(error)
+    } else {
+        learner.stop()
+    }
+}
+
+impl Learner<'_> {
+    /// A decoded, well-formed rollout, or `None` (counted, logged) for garbage.
+    fn accept(&mut self, rollout: Result<Rollout, protocol::Rejection>) -> Option<Rollout> {
+        let problem = match &rollout {
+            Err(why) => Some(why.to_string()),
+            Ok(r) => r
+                .segments
+                .iter()
+                .find_map(|s| batch::check_segment(s, &self.layout).err()),
+        };
+        match problem {
+            None => rollout.ok(),
+            Some(why) => {
+                self.rejected_rollouts += 1;
+                if self.rejected_rollouts <= 10 || self.rejected_rollouts.is_power_of_two() {
+                    tracing::warn!(
+                        "dropped a rollout message: {why} ({} so far)",
+                        self.rejected_rollouts
+                    );
+                }
+                None
+            }
+        }
+    }
+
+    fn publish(&mut self) -> Result<(), String> {
+        self.weights
+            .publish(&Weights {
+                version: self.state.updates,
+                bytes: self.trainer.weights(),
+            })
+            .map_err(|e| e.to_string())
+    }
+
+    fn ask(&mut self, request: &BufferRequest) -> Result<BufferResponse, String> {
+        self.buffer
+            .request(request, IPC_TIMEOUT)
+            .map_err(|e| e.to_string())
+    }
+
+    fn buffer_stats(&mut self) -> Result<Stats, String> {
+        match self.ask(&BufferRequest::Stats)? {
+            BufferResponse::Stats(s) => Ok(s),
+            other => Err(format!(
+                "the buffer answered a stats request with {other:?}"
+            )),
+        }
+    }
+
+    /// Sync mode: the buffer ingests the round's episodes before anyone samples from it.
+    fn commit(&mut self, round: u64) -> Result<(), String> {
+        match self.ask(&BufferRequest::Commit { round })? {
+            BufferResponse::Committed(_) => Ok(()),
+            other => Err(format!("the buffer answered a commit with {other:?}")),
+        }
+    }
+
+    /// Eq. 3's batch: windows of buffer trajectories starting at chunk starts.
+    fn sl_batch(&mut self, seed: u64) -> Result<Option<policy::SequenceBatch>, String> {
+        let d = &self.config.dtsil;
+        let step = (d.demo_len - d.delta_t).max(1) as u32;
+        let request = BufferRequest::SlBatch {
+            seed,
+            batch: d.sl_batch as u32,
+            window: step,
+            lookahead: d.delta_t as u32,
+            align: step,
+        };
+        match self.ask(&request)? {
+            BufferResponse::SlBatch(windows) if windows.is_empty() => Ok(None),
+            BufferResponse::SlBatch(windows) => Ok(Some(batch::sl_batch(
+                &windows,
+                self.env.as_ref(),
+                &self.layout,
+            ))),
+            other => Err(format!("the buffer answered an SL request with {other:?}")),
+        }
+    }
+
+    /// One update: GAE per segment, then `epochs` passes over shuffled minibatches of
+    /// segments, each step minimising L_PPO + β·L_SL; then the new weights go out.
+    fn update(&mut self, batch: Vec<Queued>) -> Result<(), String> {
+        let update_started = Instant::now();
+        let ppo = self.config.ppo.clone();
+        let version = self.state.updates;
+        let lag = batch
+            .iter()
+            .map(|q| version.saturating_sub(q.version) as f64)
+            .sum::<f64>()
+            / batch.len().max(1) as f64;
+        let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
+        let prepared: Vec<Prepared> = batch
+            .iter()
+            .map(|q| batch::prepare(&q.segment, ppo.gamma, ppo.lambda))
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(
+            self.config.run.seed,
+            &[stream::LEARNER, version],
+        ));
+        let mut order: Vec<usize> = (0..prepared.len()).collect();
+        let per_minibatch = prepared.len().div_ceil(ppo.minibatches);
+        let mut sum = TrainStats::default();
+        let (mut steps_taken, mut sl_steps) = (0usize, 0usize);
+        for _ in 0..ppo.epochs {
+            order.shuffle(&mut rng);
+            for chunk in order.chunks(per_minibatch) {
+                let members: Vec<&Prepared> = chunk.iter().map(|&i| &prepared[i]).collect();
+                let (seqs, targets) = batch::ppo_batch(&members, &self.layout);
+                let sl = self.sl_batch(rng.random())?;
+                let stats =
+                    self.trainer
+                        .step(Some((&seqs, &targets)), sl.as_ref(), self.state.beta.beta());
+                add(&mut sum, &stats, sl.is_some());
+                steps_taken += 1;
+                sl_steps += usize::from(sl.is_some());
+            }
+        }
+        let mean = |v: f32, n: usize| if n == 0 { 0.0 } else { v / n as f32 };
+        let sl_accuracy = mean(sum.sl_accuracy, sl_steps);
+        let beta = self.state.beta.beta();
+        if sl_steps > 0 {
+            self.state.beta.observe(sl_accuracy);
+        }
+        self.state.updates += 1;
+        self.state.steps_trained += steps as u64;
+        self.publish()?;
+
+        let stats = self.buffer_stats()?;
+        let start = *self.steps_at_start.get_or_insert(stats.steps);
+        let wall = self.started.elapsed().as_secs_f64();
+        let line = json!({
+            "updates": self.state.updates,
+            "env_steps": stats.steps,
+            "wall_s": wall,
+            "env_steps_per_s": (stats.steps - start) as f64 / wall.max(1e-9),
+            "episodes": stats.episodes,
+            "avg_return_last40": stats.avg_return_last40,
+            "best_return": stats.best.map(|b| b.ret),
+            "best_length": stats.best.map(|b| b.length),
+            "distinct_embeddings": stats.entries,
+            "imitation_success_last40": stats.imitation_success_last40,
+            "imitation_probability": stats.imitation_probability,
+            "policy_loss": mean(sum.policy_loss, steps_taken),
+            "value_loss": mean(sum.value_loss, steps_taken),
+            "entropy": mean(sum.entropy, steps_taken),
+            "sl_loss": mean(sum.sl_loss, sl_steps),
+            "sl_accuracy": if sl_steps > 0 { Some(sl_accuracy) } else { None },
+            "beta": beta,
+            "approx_kl": mean(sum.approx_kl, steps_taken),
+            "clip_fraction": mean(sum.clip_fraction, steps_taken),
+            "grad_norm": mean(sum.grad_norm, steps_taken),
+            "policy_lag": lag,
+            "segments": batch.len(),
+            "steps_trained": steps,
+            "segments_dropped": self.dropped_segments,
+            "rollouts_rejected": self.rejected_rollouts,
+            "update_s": update_started.elapsed().as_secs_f64(),
+        });
+        self.metrics.write(&line)?;
+        if self
+            .state
+            .updates
+            .is_multiple_of(self.config.ppo.checkpoint_every)
+        {
+            self.save_checkpoint()?;
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), String> {
+        self.save_checkpoint()?;
+        tracing::info!(
+            "learner stopped after {} updates; checkpoint in {}",
+            self.state.updates,
+            self.run_dir.join(CHECKPOINT_FILE).display()
+        );
+        Ok(())
+    }
+
+    fn save_checkpoint(&mut self) -> Result<(), String> {
+        self.state.trainer = self.trainer.checkpoint();
+        let result = checkpoint::save(&self.run_dir.join(CHECKPOINT_FILE), &self.state);
+        self.state.trainer = Vec::new();
+        result
+    }
+}
+
+fn add(sum: &mut TrainStats, s: &TrainStats, with_sl: bool) {
+    sum.policy_loss += s.policy_loss;
+    sum.value_loss += s.value_loss;
+    sum.entropy += s.entropy;
+    sum.approx_kl += s.approx_kl;
+    sum.clip_fraction += s.clip_fraction;
+    sum.grad_norm += s.grad_norm;
+    if with_sl {
+        sum.sl_loss += s.sl_loss;
+        sum.sl_accuracy += s.sl_accuracy;
+    }
+}

@@ -1,0 +1,11 @@
+//! The DTSIL learner: PPO (Eq. 2) + β·SL (Eq. 3), weights published to the actors,
+//! checkpoints, metrics and their plots.
+
+pub mod batch;
+pub mod checkpoint;
+pub mod gae;
+pub mod learner;
+pub mod metrics;
+pub mod plot;
+pub mod schedule;
+pub mod supervise;

@@ -1,0 +1,351 @@
+//! One run on one host: the buffer service, the learner and N actors as child processes on
+//! the run's own iceoryx2 prefix, a one-line progress display, a clean stop of everything
+//! (Ctrl-C, step budget, target return, or a process that died), a summary.
+
+use protocol::config::ExperimentConfig;
+use protocol::services::{self, Endpoint};
+use protocol::{BufferRequest, BufferResponse, RunId, Stats};
+use serde_json::{Value, json};
+use std::fs;
+use std::io::{IsTerminal, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What to run.
+pub struct Plan {
+    pub run: RunId,
+    pub run_dir: PathBuf,
+    /// The effective config (file plus overrides), written to the run folder for all.
+    pub config: ExperimentConfig,
+    /// Where the project's binaries are.
+    pub bin_dir: PathBuf,
+}
+
+struct Member {
+    name: String,
+    child: Child,
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum End {
+    Budget,
+    Target,
+    Interrupted,
+}
+
+pub fn supervise(plan: &Plan) -> Result<Value, String> {
+    let dir = &plan.run_dir;
+    fs::create_dir_all(dir)
+        .map_err(|e| format!("cannot create run folder {}: {e}", dir.display()))?;
+    let config_path = dir.join("config.toml");
+    let text = toml_text(&plan.config)?;
+    fs::write(&config_path, text)
+        .map_err(|e| format!("cannot write {}: {e}", config_path.display()))?;
+    let config_arg = config_path.to_string_lossy().into_owned();
+    let run = plan.run.as_str().to_owned();
+
+    let mut members = Vec::new();
+    let result = (|| {
+        let data = dir.join("buffer").to_string_lossy().into_owned();
+        members.push(spawn(
+            plan,
+            "buffer",
+            "dtsil-buffer",
+            &[
+                "serve",
+                "--run",
+                &run,
+                "--config",
+                &config_arg,
+                "--data-dir",
+                &data,
+            ],
+        )?);
+        let run_dir = dir.to_string_lossy().into_owned();
+        members.push(spawn(
+            plan,
+            "learner",
+            "dtsil-learner",
+            &[
+                "--run",
+                &run,
+                "--config",
+                &config_arg,
+                "--run-dir",
+                &run_dir,
+            ],
+        )?);
+        for i in 0..plan.config.actors.count {
+            let id = i.to_string();
+            members.push(spawn(
+                plan,
+                &format!("actor-{i}"),
+                "dtsil-actor",
+                &[
+                    "run",
+                    "--run",
+                    &run,
+                    "--config",
+                    &config_arg,
+                    "--actor-id",
+                    &id,
+                ],
+            )?);
+        }
+        watch(plan, &mut members)
+    })();
+    let (end, mut progress) = match result {
+        Ok(v) => v,
+        Err(e) => {
+            stop_all(&mut members);
+            let _ = services::clean_up_run(&plan.run);
+            return Err(e);
+        }
+    };
+    let final_stats = stop_all_and_read(plan, &mut members, &progress);
+    // The learner may have finished more updates while the actors stopped.
+    read_updates(&plan.run_dir, &mut progress);
+    let _ = services::clean_up_run(&plan.run);
+    let summary = summarize(plan, end, &progress, final_stats.as_ref());
+    let summary_path = dir.join("summary.json");
+    fs::write(&summary_path, format!("{:#}\n", summary))
+        .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
+    plot(plan);
+    Ok(summary)
+}
+
+fn toml_text(config: &ExperimentConfig) -> Result<String, String> {
+    toml::to_string(config).map_err(|e| format!("cannot write the effective config: {e}"))
+}
+
+fn spawn(plan: &Plan, name: &str, bin: &str, args: &[&str]) -> Result<Member, String> {
+    let log_path = plan.run_dir.join(format!("{name}.log"));
+    let log = fs::File::create(&log_path)
+        .map_err(|e| format!("cannot create {}: {e}", log_path.display()))?;
+    let path = plan.bin_dir.join(bin);
+    let child = Command::new(&path)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log)
+        .spawn()
+        .map_err(|e| {
+            format!(
+                "cannot start {}: {e} (build the binaries with `cargo build --release`)",
+                path.display()
+            )
+        })?;
+    Ok(Member {
+        name: name.to_owned(),
+        child,
+    })
+}
+
+/// What the supervisor saw while the run went on.
+#[derive(Default)]
+struct Progress {
+    stats: Option<Stats>,
+    best: Option<f64>,
+    steps_to_best: Option<u64>,
+    wall_to_best: Option<f64>,
+    updates: u64,
+    metrics_offset: u64,
+    wall_s: f64,
+}
+
+fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String> {
+    let endpoint = Endpoint::join(&plan.run, "supervisor").map_err(|e| e.to_string())?;
+    let mut client = endpoint.buffer_client(false).map_err(|e| e.to_string())?;
+    let tty = std::io::stderr().is_terminal();
+    let mut progress = Progress::default();
+    let started = Instant::now();
+    let mut last_line = Instant::now();
+    let budget = plan.config.run.steps;
+    loop {
+        if !endpoint.keep_running(Duration::from_millis(1000)) {
+            return Ok((End::Interrupted, progress));
+        }
+        for m in members.iter_mut() {
+            if let Some(status) = m.child.try_wait().map_err(|e| e.to_string())? {
+                let log = plan.run_dir.join(format!("{}.log", m.name));
+                let last = fs::read_to_string(&log)
+                    .ok()
+                    .and_then(|t| t.lines().last().map(str::to_owned))
+                    .unwrap_or_default();
+                return Err(format!(
+                    "{} exited ({status}): {last} (see {})",
+                    m.name,
+                    log.display()
+                ));
+            }
+        }
+        let Ok(BufferResponse::Stats(stats)) =
+            client.request(&BufferRequest::Stats, Duration::from_secs(5))
+        else {
+            continue;
+        };
+        progress.wall_s = started.elapsed().as_secs_f64();
+        if let Some(best) = stats.best
+            && progress.best.is_none_or(|b| best.ret > b)
+        {
+            progress.best = Some(best.ret);
+            progress.steps_to_best = Some(stats.steps);
+            progress.wall_to_best = Some(progress.wall_s);
+        }
+        read_updates(&plan.run_dir, &mut progress);
+        let line = progress_line(&stats, &progress);
+        if tty {
+            eprint!("\r\x1b[2K{line}");
+        } else if last_line.elapsed() >= Duration::from_secs(10) {
+            eprintln!("{line}");
+            last_line = Instant::now();
+        }
+        let target = plan.config.run.stop_avg_return.is_some_and(|t| {
+            stats.imitation_probability > 0.0 && stats.avg_return_last40.is_some_and(|a| a >= t)
+        });
+        let done = if stats.steps >= budget {
+            Some(End::Budget)
+        } else if target {
+            Some(End::Target)
+        } else {
+            None
+        };
+        progress.stats = Some(stats);
+        if let Some(end) = done {
+            if tty {
+                eprintln!();
+            }
+            return Ok((end, progress));
+        }
+    }
+}
+
+fn progress_line(s: &Stats, p: &Progress) -> String {
+    let rate = s.steps as f64 / p.wall_s.max(1e-9);
+    format!(
+        "steps {} ({:.0}/s) | best {} | avg40 {} | distinct {} | updates {} | imitate p {:.2}",
+        s.steps,
+        rate,
+        s.best.map_or("-".into(), |b| format!("{}", b.ret)),
+        s.avg_return_last40
+            .map_or("-".into(), |a| format!("{a:.2}")),
+        s.entries,
+        p.updates,
+        s.imitation_probability
+    )
+}
+
+/// Counts the learner's updates from the new lines of its metrics file.
+fn read_updates(run_dir: &Path, p: &mut Progress) {
+    let Ok(mut f) = fs::File::open(run_dir.join(crate::learner::METRICS_FILE)) else {
+        return;
+    };
+    if f.seek(SeekFrom::Start(p.metrics_offset)).is_err() {
+        return;
+    }
+    let mut text = String::new();
+    if f.read_to_string(&mut text).is_err() {
+        return;
+    }
+    // Only whole lines count; a half-written last line is read next time.
+    let whole = text.rfind('\n').map_or(0, |i| i + 1);
+    for line in text[..whole].lines() {
+        if let Ok(v) = serde_json::from_str::<Value>(line)
+            && let Some(u) = v["updates"].as_u64()
+        {
+            p.updates = u;
+        }
+    }
+    p.metrics_offset += whole as u64;
+}
+
+fn interrupt(member: &Member) {
+    let _ = Command::new("kill")
+        .args(["-INT", &member.child.id().to_string()])
+        .status();
+}
+
+/// Stops members in order (actors, then the learner, then the buffer so that it takes the
+/// last episodes), each with SIGINT and, after a grace period, SIGKILL.
+fn stop_members(members: &mut [Member], names: impl Fn(&str) -> bool) {
+    let grace = Duration::from_secs(30);
+    for m in members.iter().filter(|m| names(&m.name)) {
+        interrupt(m);
+    }
+    let started = Instant::now();
+    for m in members.iter_mut().filter(|m| names(&m.name)) {
+        loop {
+            match m.child.try_wait() {
+                Ok(Some(_)) | Err(_) => break,
+                Ok(None) if started.elapsed() > grace => {
+                    tracing::warn!("{} did not stop within {grace:?}; killing it", m.name);
+                    let _ = m.child.kill();
+                    let _ = m.child.wait();
+                    break;
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            }
+        }
+    }
+}
+
+fn stop_all(members: &mut [Member]) {
+    stop_members(members, |n| n.starts_with("actor"));
+    stop_members(members, |n| n == "learner");
+    stop_members(members, |n| n == "buffer");
+}
+
+fn stop_all_and_read(plan: &Plan, members: &mut [Member], progress: &Progress) -> Option<Stats> {
+    stop_members(members, |n| n.starts_with("actor"));
+    stop_members(members, |n| n == "learner");
+    // The buffer has every episode now: its statistics are the run's final ones.
+    let stats = Endpoint::join(&plan.run, "supervisor-end")
+        .ok()
+        .and_then(|e| {
+            let mut client = e.buffer_client(true).ok()?;
+            match client.request(&BufferRequest::Stats, Duration::from_secs(10)) {
+                Ok(BufferResponse::Stats(s)) => Some(s),
+                _ => None,
+            }
+        });
+    stop_members(members, |n| n == "buffer");
+    stats.or_else(|| progress.stats.clone())
+}
+
+fn summarize(plan: &Plan, end: End, p: &Progress, stats: Option<&Stats>) -> Value {
+    let steps = stats.map_or(0, |s| s.steps);
+    json!({
+        "env_steps": steps,
+        "wall_s": p.wall_s,
+        "env_steps_per_s": steps as f64 / p.wall_s.max(1e-9),
+        "best_return": stats.and_then(|s| s.best.map(|b| b.ret)),
+        "steps_to_best": p.steps_to_best,
+        "wall_s_to_best": p.wall_to_best,
+        "avg_return_last40": stats.and_then(|s| s.avg_return_last40),
+        "imitation_success_last40": stats.and_then(|s| s.imitation_success_last40),
+        "distinct_embeddings": stats.map(|s| s.entries),
+        "episodes": stats.map(|s| s.episodes),
+        "updates": p.updates,
+        "ended_by": match end { End::Budget => "step budget", End::Target => "target return", End::Interrupted => "interrupt" },
+        "seed": plan.config.run.seed,
+        "actors": plan.config.actors.count,
+        "sync": plan.config.run.sync,
+        "env": plan.config.env.name,
+    })
+}
+
+fn plot(plan: &Plan) {
+    let metrics = plan.run_dir.join(crate::learner::METRICS_FILE);
+    let out = plan.run_dir.join("curves.png");
+    let status = Command::new(plan.bin_dir.join("dtsil-plot"))
+        .args(["curves", "--out"])
+        .arg(&out)
+        .arg(&metrics)
+        .stdout(Stdio::null())
+        .status();
+    if !matches!(status, Ok(s) if s.success()) {
+        tracing::warn!("could not draw {}", out.display());
+    }
+}

@@ -1,0 +1,252 @@
+//! The `dtsil-plot` binary end to end: generated metrics files in, PNGs and errors out.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use learner::plot::{PANEL_HEIGHT, PANEL_WIDTH, TITLE_HEIGHT, curve_colour};
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dtsil-plot-cli-{}-{name}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn dtsil_plot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dtsil-plot"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// A plausible run: 100 log lines with the Fig. 4 fields (imitation success null at first) and
+/// an unrelated record now and then.
+fn write_run(path: &Path, seed: u32) {
+    fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let mut text = String::new();
+    for i in 1..=100u32 {
+        let steps = i * 20_000 + seed * 1_000;
+        let progress = f64::from(i) / 100.0;
+        let success = if i < 10 {
+            "null".to_string()
+        } else {
+            format!("{}", progress * 0.9)
+        };
+        text.push_str(&format!(
+            "{{\"env_steps\": {steps}, \"avg_return_last40\": {}, \"best_return\": {}, \
+             \"distinct_embeddings\": {}, \"imitation_success_last40\": {success}, \
+             \"env_steps_per_s\": 1500.0}}\n",
+            8.0 * progress + f64::from(seed) * 0.3,
+            (8.0 * progress).ceil(),
+            i * 3 + seed,
+        ));
+        if i % 10 == 0 {
+            text.push_str("{\"event\": \"checkpoint\"}\n");
+        }
+    }
+    fs::write(path, text).unwrap();
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    image::open(path).unwrap().to_rgb8().dimensions()
+}
+
+#[test]
+fn plot_cli_curves_writes_the_four_panel_figure() {
+    let dir = scratch_dir("curves");
+    let metrics = dir.join("run/metrics.jsonl");
+    write_run(&metrics, 0);
+    let out = dir.join("curves.png");
+    let output = dtsil_plot(&[
+        "curves",
+        "--out",
+        out.to_str().unwrap(),
+        metrics.to_str().unwrap(),
+        "--title",
+        "seed 0",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(
+        png_size(&out),
+        (2 * PANEL_WIDTH, TITLE_HEIGHT + 2 * PANEL_HEIGHT)
+    );
+}
+
+#[test]
+fn plot_cli_compare_writes_one_png_per_metric_from_globs() {
+    let dir = scratch_dir("compare");
+    for seed in 0..3 {
+        write_run(&dir.join(format!("runs/dtsil-{seed}/metrics.jsonl")), seed);
+    }
+    write_run(&dir.join("runs/ppo-0/metrics.jsonl"), 7);
+    let out_dir = dir.join("results");
+    let dtsil = format!("dtsil={}/runs/dtsil-*/metrics.jsonl", dir.display());
+    let ppo = format!("ppo={}/runs/ppo-0/metrics.jsonl", dir.display());
+    let output = dtsil_plot(&[
+        "compare",
+        "--out-dir",
+        out_dir.to_str().unwrap(),
+        "--metric",
+        "avg_return_last40,best_return",
+        &dtsil,
+        &ppo,
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    for field in ["avg_return_last40", "best_return"] {
+        assert_eq!(
+            png_size(&out_dir.join(format!("{field}.png"))),
+            (PANEL_WIDTH, PANEL_HEIGHT)
+        );
+    }
+    assert_eq!(fs::read_dir(&out_dir).unwrap().count(), 2);
+}
+
+/// Runs a failing command and returns its single stderr line.
+fn failure(args: &[&str]) -> String {
+    let output = dtsil_plot(args);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let message = stderr(&output);
+    assert_eq!(message.trim_end().lines().count(), 1, "{message}");
+    message
+}
+
+#[test]
+fn plot_cli_names_the_bad_line_of_a_metrics_file() {
+    let dir = scratch_dir("bad-json");
+    let metrics = dir.join("metrics.jsonl");
+    fs::write(
+        &metrics,
+        "{\"env_steps\": 1, \"best_return\": 0}\n{\"env_steps\": 2,\n{}\n",
+    )
+    .unwrap();
+    let out = dir.join("x.png");
+    let message = failure(&[
+        "curves",
+        "--out",
+        out.to_str().unwrap(),
+        metrics.to_str().unwrap(),
+    ]);
+    assert!(
+        message.contains(&format!("{}:2:", metrics.display())),
+        "{message}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn plot_cli_reports_a_missing_metrics_file() {
+    let dir = scratch_dir("missing");
+    let missing = dir.join("nope.jsonl");
+    let out = dir.join("x.png");
+    let message = failure(&[
+        "curves",
+        "--out",
+        out.to_str().unwrap(),
+        missing.to_str().unwrap(),
+    ]);
+    assert!(message.contains("cannot read"), "{message}");
+    assert!(message.contains("nope.jsonl"), "{message}");
+
+    let pattern = format!("dtsil={}/dtsil-*/metrics.jsonl", dir.display());
+    let message = failure(&[
+        "compare",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--metric",
+        "best_return",
+        &pattern,
+    ]);
+    assert!(message.contains("no files match"), "{message}");
+}
+
+#[test]
+fn plot_cli_fails_on_a_metric_without_data() {
+    let dir = scratch_dir("no-data");
+    let metrics = dir.join("metrics.jsonl");
+    write_run(&metrics, 0);
+    let run = format!("dtsil={}", metrics.display());
+    let message = failure(&[
+        "compare",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--metric",
+        "sl_accuracy",
+        &run,
+    ]);
+    assert!(message.contains("no sl_accuracy data"), "{message}");
+
+    fs::write(&metrics, "{\"env_steps\": 1, \"policy_loss\": 0.5}\n").unwrap();
+    let out = dir.join("x.png");
+    let message = failure(&[
+        "curves",
+        "--out",
+        out.to_str().unwrap(),
+        metrics.to_str().unwrap(),
+    ]);
+    assert!(message.contains("no data"), "{message}");
+}
+
+#[test]
+fn plot_cli_rejects_a_run_argument_without_a_label() {
+    let dir = scratch_dir("no-label");
+    let message = failure(&[
+        "compare",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--metric",
+        "best_return",
+        "runs/metrics.jsonl",
+    ]);
+    assert!(message.contains("LABEL=FILES"), "{message}");
+}
+
+#[test]
+fn plot_cli_help_describes_both_commands() {
+    let output = dtsil_plot(&["--help"]);
+    assert!(output.status.success());
+    let help = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        help.contains("curves") && help.contains("compare"),
+        "{help}"
+    );
+    let output = dtsil_plot(&["compare", "--help"]);
+    let help = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        help.contains("--out-dir") && help.contains("LABEL=GLOB_OR_FILES"),
+        "{help}"
+    );
+}
+
+#[test]
+fn plot_cli_compare_keeps_label_colours_when_a_label_lacks_the_metric() {
+    let dir = scratch_dir("colours");
+    let without = dir.join("ppo/metrics.jsonl");
+    fs::create_dir_all(without.parent().unwrap()).unwrap();
+    fs::write(&without, "{\"env_steps\": 1000, \"best_return\": 1}\n").unwrap();
+    let with = dir.join("dtsil/metrics.jsonl");
+    write_run(&with, 0);
+    let out_dir = dir.join("results");
+    let output = dtsil_plot(&[
+        "compare",
+        "--out-dir",
+        out_dir.to_str().unwrap(),
+        "--metric",
+        "imitation_success_last40",
+        &format!("ppo={}", without.display()),
+        &format!("dtsil={}", with.display()),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(stderr(&output).contains("warning: no imitation_success_last40 data for ppo"));
+    let image = image::open(out_dir.join("imitation_success_last40.png"))
+        .unwrap()
+        .to_rgb8();
+    let count = |c| image.pixels().filter(|&&p| p == c).count();
+    // The second label keeps the second colour; the first colour is only in its legend swatch.
+    assert!(count(curve_colour(1)) > 300);
+    assert!(count(curve_colour(0)) <= 24 * 3);
+}

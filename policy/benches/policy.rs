@@ -1,0 +1,98 @@
+//! Costs on the actor's and the learner's hot paths.
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use policy::{Inference, PolicyConfig, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn uniform(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+}
+
+/// B sequences of T steps whose demo chunk switches (with a reset) every 8 steps, as the
+/// actors' chunking produces.
+fn batch(c: &PolicyConfig, b: usize, t: usize, rng: &mut ChaCha8Rng) -> SequenceBatch {
+    let (l, f) = (c.demo_len, c.feature_dim);
+    let mut demo_features = Vec::with_capacity(b * t * l * f);
+    let mut reset = Vec::with_capacity(b * t);
+    for _ in 0..b {
+        let mut chunk = uniform(rng, l * f);
+        for step in 0..t {
+            if step % 8 == 0 && step > 0 {
+                chunk = uniform(rng, l * f);
+            }
+            demo_features.extend_from_slice(&chunk);
+            reset.push(step % 8 == 0);
+        }
+    }
+    SequenceBatch {
+        b,
+        t,
+        demo_features,
+        features: uniform(rng, b * t * f),
+        reset,
+        h0: vec![0.0; b * c.hidden],
+        actions: (0..b * t)
+            .map(|_| rng.random_range(0..c.n_actions() as u32))
+            .collect(),
+        mask: vec![1.0; b * t],
+    }
+}
+
+fn inference(cr: &mut Criterion) {
+    let c = PolicyConfig::categorical(5, 5);
+    let inf = Inference::new(&c, 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let chunk = uniform(&mut rng, c.demo_len * c.feature_dim);
+    cr.bench_function("encode_demo/1 chunk", |b| {
+        b.iter(|| black_box(inf.encode_demo(black_box(&chunk), 1)))
+    });
+    let enc = inf.encode_demo(&chunk, 1);
+    let mut group = cr.benchmark_group("inference_step");
+    for k in [1usize, 16, 64] {
+        let demo = enc.repeat(k);
+        let h = uniform(&mut rng, k * c.hidden);
+        let x = uniform(&mut rng, k * c.feature_dim);
+        let mut out = StepOutput::default();
+        group.throughput(Throughput::Elements(k as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(k), &k, |b, &k| {
+            b.iter(|| inf.step_into(black_box(&demo), black_box(&h), black_box(&x), k, &mut out))
+        });
+    }
+    group.finish();
+}
+
+fn training(cr: &mut Criterion) {
+    let c = PolicyConfig::categorical(5, 5);
+    let mut trainer = Trainer::new(&c, 1, PpoHyper::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let ppo = batch(&c, 32, 32, &mut rng);
+    let n = 32 * 32;
+    let targets = PpoTargets {
+        old_log_probs: vec![-(5f32.ln()); n],
+        advantages: uniform(&mut rng, n),
+        returns: uniform(&mut rng, n),
+        old_values: vec![0.0; n],
+    };
+    let sl = batch(&c, 32, 8, &mut rng);
+    let mut group = cr.benchmark_group("train_step");
+    group.sample_size(20);
+    group.bench_function("ppo 32x32 + sl 32x8", |b| {
+        b.iter(|| black_box(trainer.step(Some((&ppo, &targets)), Some(&sl), 1.0)))
+    });
+    group.bench_function("evaluate 32x32 (forward only)", |b| {
+        b.iter(|| black_box(trainer.evaluate(&ppo)))
+    });
+    group.bench_function("weights", |b| b.iter(|| black_box(trainer.weights())));
+    let bytes = trainer.weights();
+    let mut inf = Inference::new(&c, 3);
+    group.bench_function("load_weights", |b| {
+        b.iter(|| inf.load_weights(black_box(&bytes)).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, inference, training);
+criterion_main!(benches);

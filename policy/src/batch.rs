@@ -1,0 +1,132 @@
+//! The learner's inputs and outputs, as plain vectors.
+
+/// B sequences of T steps for training, batch-major (index b·T + t).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SequenceBatch {
+    /// Number of sequences B.
+    pub b: usize,
+    /// Steps per sequence T.
+    pub t: usize,
+    /// B × T × demo_len × F: the demo chunk in force at each step (zero rows for padding).
+    pub demo_features: Vec<f32>,
+    /// B × T × F: features of e_t.
+    pub features: Vec<f32>,
+    /// B × T: the agent GRU state is zeroed before step t (episode start, chunk switch).
+    pub reset: Vec<bool>,
+    /// B × hidden: agent GRU state before step 0 (ignored where `reset[b·T]` is set).
+    pub h0: Vec<f32>,
+    /// B × T: the action taken (behaviour action for PPO, the demo's action for SL).
+    pub actions: Vec<u32>,
+    /// B × T: 1 for real steps, 0 for padding at the end of short sequences.
+    pub mask: Vec<f32>,
+}
+
+/// Per-step PPO targets for a [`SequenceBatch`], each B × T batch-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PpoTargets {
+    /// log π_old(a_t | …) of the behaviour policy.
+    pub old_log_probs: Vec<f32>,
+    /// Advantage estimates (GAE); normalised per minibatch inside the loss.
+    pub advantages: Vec<f32>,
+    /// Value targets (advantages + old values).
+    pub returns: Vec<f32>,
+    /// Value estimates of the behaviour policy, for the clipped value loss.
+    pub old_values: Vec<f32>,
+}
+
+/// PPO hyper-parameters (Table 2 and OpenAI baselines' ppo2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PpoHyper {
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Clip range ε of the ratio and of the value change.
+    pub clip: f32,
+    /// Weight of the value loss.
+    pub value_coef: f32,
+    /// Weight of the entropy bonus.
+    pub entropy_coef: f32,
+    /// Global gradient-norm limit.
+    pub max_grad_norm: f32,
+}
+
+impl Default for PpoHyper {
+    fn default() -> Self {
+        PpoHyper {
+            lr: 2.5e-4,
+            clip: 0.1,
+            value_coef: 0.5,
+            entropy_coef: 0.01,
+            max_grad_norm: 0.5,
+        }
+    }
+}
+
+/// What one training step measured; terms whose batch was absent are 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrainStats {
+    /// Clipped surrogate policy loss.
+    pub policy_loss: f32,
+    /// Clipped value loss (with its ½).
+    pub value_loss: f32,
+    /// Mean policy entropy over the PPO batch.
+    pub entropy: f32,
+    /// Supervised imitation loss (Eq. 3) over the SL batch.
+    pub sl_loss: f32,
+    /// Fraction of SL steps whose most likely action is the demo's action.
+    pub sl_accuracy: f32,
+    /// ½·mean((log π − log π_old)²), as baselines reports it.
+    pub approx_kl: f32,
+    /// Fraction of PPO steps whose ratio left [1 − ε, 1 + ε].
+    pub clip_fraction: f32,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+impl SequenceBatch {
+    /// Panics with the name of the first field whose length does not fit B, T and the sizes.
+    pub(crate) fn check(
+        &self,
+        demo_len: usize,
+        feature_dim: usize,
+        hidden: usize,
+        n_actions: usize,
+    ) {
+        let n = self.b * self.t;
+        assert!(n > 0, "SequenceBatch: b and t must be positive");
+        let fields = [
+            (
+                "demo_features",
+                self.demo_features.len(),
+                n * demo_len * feature_dim,
+            ),
+            ("features", self.features.len(), n * feature_dim),
+            ("reset", self.reset.len(), n),
+            ("h0", self.h0.len(), self.b * hidden),
+            ("actions", self.actions.len(), n),
+            ("mask", self.mask.len(), n),
+        ];
+        for (name, len, expected) in fields {
+            assert_eq!(len, expected, "SequenceBatch::{name} has the wrong length");
+        }
+        for (i, (&a, &m)) in self.actions.iter().zip(&self.mask).enumerate() {
+            assert!(
+                m == 0.0 || (a as usize) < n_actions,
+                "SequenceBatch::actions[{i}] = {a} is out of range"
+            );
+        }
+    }
+}
+
+impl PpoTargets {
+    pub(crate) fn check(&self, n: usize) {
+        let fields = [
+            ("old_log_probs", self.old_log_probs.len()),
+            ("advantages", self.advantages.len()),
+            ("returns", self.returns.len()),
+            ("old_values", self.old_values.len()),
+        ];
+        for (name, len) in fields {
+            assert_eq!(len, n, "PpoTargets::{name} must have b × t entries");
+        }
+    }
+}

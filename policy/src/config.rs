@@ -1,0 +1,101 @@
+//! The shape of the network: everything a weights file must agree on.
+
+/// How the network turns its final features `[c_t, h_t]` into an action distribution.
+///
+/// The grid domains and Atari use a categorical head; MuJoCo's continuous `(dx, dy)` actions
+/// will need a Gaussian variant here, which the weights format already leaves room for (the
+/// head is stored as a tag plus its size).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Head {
+    /// Logits over `n_actions` discrete actions (5 on the grid domains, 18 on Atari).
+    Categorical {
+        /// Number of discrete actions.
+        n_actions: usize,
+    },
+}
+
+impl Head {
+    /// Width of the policy part of the head's output (logits for a categorical head).
+    pub fn policy_outputs(&self) -> usize {
+        match *self {
+            Head::Categorical { n_actions } => n_actions,
+        }
+    }
+
+    pub(crate) fn tag(&self) -> u32 {
+        match self {
+            Head::Categorical { .. } => 0,
+        }
+    }
+
+    pub(crate) fn from_tag(tag: u32, size: usize) -> Option<Head> {
+        match tag {
+            0 => Some(Head::Categorical { n_actions: size }),
+            _ => None,
+        }
+    }
+}
+
+/// Sizes of the trajectory-conditioned policy of Appendix E.
+///
+/// The observation torso (the conv net over 84×84×4 frames that Atari needs) is not part of
+/// this network yet; when it comes it becomes another field here, and the weights format
+/// version goes up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolicyConfig {
+    /// Length of one embedding's float feature vector (3 for Key-Door-Treasure, 5 for Toy
+    /// Montezuma).
+    pub feature_dim: usize,
+    /// The action head.
+    pub head: Head,
+    /// Embeddings per demo chunk, m + 1 in §4.1 (11).
+    pub demo_len: usize,
+    /// Units of the fully connected embedding layer (64).
+    pub embed: usize,
+    /// Units of each GRU, and of the attention layer (128).
+    pub hidden: usize,
+}
+
+impl PolicyConfig {
+    /// Appendix E's sizes (chunk of 11, embedding 64, GRUs of 128) with a categorical head.
+    pub fn categorical(feature_dim: usize, n_actions: usize) -> Self {
+        PolicyConfig {
+            feature_dim,
+            head: Head::Categorical { n_actions },
+            demo_len: 11,
+            embed: 64,
+            hidden: 128,
+        }
+    }
+
+    /// Number of discrete actions (the width of the logits).
+    pub fn n_actions(&self) -> usize {
+        self.head.policy_outputs()
+    }
+
+    /// Floats per demo chunk in [`crate::Inference::encode_demo`]'s output: for each of the
+    /// `demo_len` positions, the demo GRU state h^g_i followed by its attention key W1·h^g_i.
+    /// The key is computed once per chunk rather than at every agent step.
+    pub fn demo_encoding_len(&self) -> usize {
+        self.demo_len * 2 * self.hidden
+    }
+
+    /// Checks that every size is usable; a zero size would make empty tensors.
+    pub fn validate(&self) -> Result<(), crate::PolicyError> {
+        let sizes = [
+            ("feature_dim", self.feature_dim),
+            ("n_actions", self.n_actions()),
+            ("demo_len", self.demo_len),
+            ("embed", self.embed),
+            ("hidden", self.hidden),
+        ];
+        for (name, value) in sizes {
+            if value == 0 || value > u32::MAX as usize {
+                return Err(crate::PolicyError::InvalidConfig(format!(
+                    "{name} = {value} is out of range"
+                )));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,35 @@
+//! DTSIL's trajectory-conditioned policy π(a_t | e_≤t, g) (Guo et al., Appendix E) and its
+//! training step (PPO, Eq. 2, plus supervised imitation, Eq. 3).
+//!
+//! Callers see plain slices only; burn stays inside. The actors use [`Inference`] (no
+//! autodiff, batched over K envs); the learner uses [`Trainer`] and publishes
+//! [`Trainer::weights`], which [`Inference::load_weights`] reads.
+//!
+//! Network: each embedding's features → dense 64 (ReLU) → a GRU of 128 over the demo chunk
+//! (h^g_0..h^g_m) and a separate GRU of 128 over the agent's own embeddings (h_t); Bahdanau
+//! attention of h_t over the h^g_i gives c_t; `[c_t, h_t]` → logits and value.
+//!
+//! The backend is burn's flex CPU backend; feature `ndarray` selects ndarray instead.
+
+#![warn(missing_docs)]
+
+mod act;
+mod adam;
+mod attention;
+mod backend;
+mod batch;
+mod config;
+mod error;
+mod gru;
+mod inference;
+mod loss;
+mod network;
+mod train;
+mod weights;
+
+pub use batch::{PpoHyper, PpoTargets, SequenceBatch, TrainStats};
+pub use config::{Head, PolicyConfig};
+pub use error::PolicyError;
+pub use inference::{Inference, StepOutput};
+pub use train::Trainer;
+pub use weights::{CHECKPOINT_MAGIC, WEIGHTS_FORMAT_VERSION, WEIGHTS_MAGIC};

@@ -1,0 +1,473 @@
+//! The learner's side: the network on the autodiff backend, PPO + β·SL, Adam.
+
+use std::collections::HashMap;
+
+use burn::tensor::{Device, Int, Tensor, TensorData, activation::log_softmax};
+
+use crate::{
+    PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, TrainStats,
+    adam::Adam,
+    backend,
+    loss::{self, PpoInputs},
+    network::{self, DemoEncoding, Net},
+    weights::{self, CHECKPOINT_MAGIC, Reader, Writer},
+};
+
+/// The trainable policy and its optimiser.
+pub struct Trainer {
+    config: PolicyConfig,
+    hyper: PpoHyper,
+    device: Device,
+    autodiff: Device,
+    /// Parameters between steps, without autodiff: each step makes fresh leaves from them.
+    net: Net,
+    adam: Adam,
+}
+
+/// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
+/// encoded once.
+struct Prepared {
+    b: usize,
+    t: usize,
+    /// Features per step, `[B, F]` each.
+    xs: Vec<Tensor<2>>,
+    h0: Tensor<2>,
+    keep: Vec<Option<Tensor<2>>>,
+    demo: DemoEncoding,
+    /// `[n, 1]`; padding rows hold action 0.
+    actions: Tensor<2, Int>,
+    /// Host copy of `actions`, time-major.
+    actions_host: Vec<u32>,
+    mask: Tensor<1>,
+    mask_host: Vec<f32>,
+    count: f32,
+}
+
+impl Prepared {
+    /// Time-major row r = t·B + b of batch-major index b·T + t.
+    fn batch_index(&self, row: usize) -> usize {
+        (row % self.b) * self.t + row / self.b
+    }
+}
+
+/// Reorders per-step values from batch-major (b·T + t) to time-major (t·B + b).
+fn time_major<T: Copy>(v: &[T], b: usize, t: usize, width: usize) -> Vec<T> {
+    let mut out = Vec::with_capacity(v.len());
+    for step in 0..t {
+        for seq in 0..b {
+            let i = (seq * t + step) * width;
+            out.extend_from_slice(&v[i..i + width]);
+        }
+    }
+    out
+}
+
+fn tensor1(v: Vec<f32>, device: &Device) -> Tensor<1> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), device)
+}
+
+fn tensor2(v: Vec<f32>, shape: [usize; 2], device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// The network's output for a prepared batch, split into its parts.
+struct Output {
+    /// `[n, A]`.
+    log_probs: Tensor<2>,
+    /// `[n]`.
+    values: Tensor<1>,
+    /// `[n, A + 1]`, logits then value.
+    raw: Tensor<2>,
+}
+
+fn prepare(net: &Net, c: &PolicyConfig, batch: &SequenceBatch, device: &Device) -> Prepared {
+    batch.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+    let (b, t, l, f) = (batch.b, batch.t, c.demo_len, c.feature_dim);
+    let chunk = l * f;
+
+    // Most steps of a sequence share a chunk, so the demo GRU runs once per distinct chunk.
+    let mut unique: HashMap<Vec<u32>, i32> = HashMap::new();
+    let mut chunks: Vec<&[f32]> = Vec::new();
+    let mut index = Vec::with_capacity(b * t);
+    for step in 0..t {
+        for seq in 0..b {
+            let i = seq * t + step;
+            let features = &batch.demo_features[i * chunk..(i + 1) * chunk];
+            let key: Vec<u32> = features.iter().map(|x| x.to_bits()).collect();
+            let id = *unique.entry(key).or_insert_with(|| {
+                chunks.push(features);
+                (chunks.len() - 1) as i32
+            });
+            index.push(id);
+        }
+    }
+    let demo_xs = (0..l)
+        .map(|i| {
+            let rows: Vec<f32> = chunks
+                .iter()
+                .flat_map(|c| &c[i * f..(i + 1) * f])
+                .copied()
+                .collect();
+            tensor2(rows, [chunks.len(), f], device)
+        })
+        .collect();
+    let encoded = net.encode_demo(demo_xs);
+    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [b * t]), device);
+    let demo = encoded.select(index);
+
+    let keep = (0..t)
+        .map(|step| {
+            let factors: Vec<f32> = (0..b)
+                .map(|seq| {
+                    if batch.reset[seq * t + step] {
+                        0.0
+                    } else {
+                        1.0
+                    }
+                })
+                .collect();
+            factors
+                .contains(&0.0)
+                .then(|| tensor2(factors, [b, 1], device))
+        })
+        .collect();
+
+    let mask_host = time_major(&batch.mask, b, t, 1);
+    let actions_host: Vec<u32> = time_major(&batch.actions, b, t, 1)
+        .into_iter()
+        .zip(&mask_host)
+        .map(|(a, &m)| if m == 0.0 { 0 } else { a })
+        .collect();
+    let actions_i: Vec<i32> = actions_host.iter().map(|&a| a as i32).collect();
+    let count = mask_host.iter().sum::<f32>().max(1.0);
+    Prepared {
+        b,
+        t,
+        xs: time_major(&batch.features, b, t, f)
+            .chunks_exact(b * f)
+            .map(|rows| tensor2(rows.to_vec(), [b, f], device))
+            .collect(),
+        h0: tensor2(batch.h0.clone(), [b, c.hidden], device),
+        keep,
+        demo,
+        actions: Tensor::<2, Int>::from_data(TensorData::new(actions_i, [b * t, 1]), device),
+        actions_host,
+        mask: tensor1(mask_host.clone(), device),
+        mask_host,
+        count,
+    }
+}
+
+fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
+    let raw = net.sequence(&p.demo, p.h0.clone(), &p.xs, &p.keep);
+    let (n, a) = (p.b * p.t, c.n_actions());
+    let log_probs = log_softmax(raw.clone().narrow(1, 0, a), 1);
+    let values = raw.clone().narrow(1, a, 1).reshape([n]);
+    Output {
+        log_probs,
+        values,
+        raw,
+    }
+}
+
+/// Advantages normalised over the real steps (mean 0, std 1), as ppo2 does per minibatch;
+/// padding gets 0.
+fn normalise_advantages(adv: &[f32], mask: &[f32]) -> Vec<f32> {
+    let count = mask.iter().sum::<f32>().max(1.0);
+    let mean = adv.iter().zip(mask).map(|(a, m)| a * m).sum::<f32>() / count;
+    let var = adv
+        .iter()
+        .zip(mask)
+        .map(|(a, m)| m * (a - mean) * (a - mean))
+        .sum::<f32>()
+        / count;
+    let std = var.sqrt();
+    adv.iter()
+        .zip(mask)
+        .map(|(a, &m)| {
+            if m == 0.0 {
+                0.0
+            } else {
+                (a - mean) / (std + 1e-8)
+            }
+        })
+        .collect()
+}
+
+/// A time-major copy of a target with padding zeroed, so garbage there cannot reach the loss.
+fn target(v: &[f32], p: &Prepared) -> Vec<f32> {
+    time_major(v, p.b, p.t, 1)
+        .into_iter()
+        .zip(&p.mask_host)
+        .map(|(x, &m)| if m == 0.0 { 0.0 } else { x })
+        .collect()
+}
+
+impl Trainer {
+    /// A freshly initialised trainer; its weights equal `Inference::new(config, seed)`'s.
+    ///
+    /// # Panics
+    /// If `config` fails [`PolicyConfig::validate`].
+    pub fn new(config: &PolicyConfig, seed: u64, hyper: PpoHyper) -> Self {
+        if let Err(e) = config.validate() {
+            panic!("{e}");
+        }
+        let device = backend::device();
+        let net = Net::from_values(config, network::init_values(config, seed), &device);
+        let adam = Adam::new(&net.tensors());
+        Trainer {
+            config: *config,
+            hyper,
+            autodiff: backend::autodiff_device(),
+            device,
+            net,
+            adam,
+        }
+    }
+
+    /// The network's configuration.
+    pub fn config(&self) -> &PolicyConfig {
+        &self.config
+    }
+
+    /// The hyper-parameters in use.
+    pub fn hyper(&self) -> &PpoHyper {
+        &self.hyper
+    }
+
+    /// Changes the learning rate (for annealing); the rest of the optimiser state stays.
+    pub fn set_learning_rate(&mut self, lr: f64) {
+        self.hyper.lr = lr;
+    }
+
+    /// Number of optimiser steps taken so far (restored from checkpoints).
+    pub fn updates(&self) -> u64 {
+        self.adam.steps
+    }
+
+    /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
+    /// `sl` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
+    /// and entropy bonus, global gradient-norm clipping and an Adam step. Masked steps
+    /// contribute nothing. With neither batch there is nothing to learn from: no step is
+    /// taken and the stats are zero.
+    ///
+    /// # Panics
+    /// If a batch's vectors do not match its `b`, `t` and the configuration, or a real step's
+    /// action is out of range.
+    pub fn step(
+        &mut self,
+        ppo: Option<(&SequenceBatch, &PpoTargets)>,
+        sl: Option<&SequenceBatch>,
+        beta: f32,
+    ) -> TrainStats {
+        if ppo.is_none() && sl.is_none() {
+            return TrainStats::default();
+        }
+        let c = self.config;
+        let h = self.hyper;
+        let leaves = self.net.to_autodiff_leaves();
+        let mut stats = TrainStats::default();
+        let mut total: Option<Tensor<1>> = None;
+        let mut reported: Vec<Tensor<1>> = Vec::new();
+
+        let mut ppo_host = None;
+        if let Some((batch, targets)) = ppo {
+            let p = prepare(&leaves, &c, batch, &self.autodiff);
+            targets.check(p.b * p.t);
+            let out = forward(&leaves, &c, &p);
+            let log_pa = loss::action_log_probs(out.log_probs.clone(), p.actions.clone());
+            let old_log_probs = target(&targets.old_log_probs, &p);
+            let inputs = PpoInputs {
+                old_log_probs: tensor1(old_log_probs.clone(), &self.autodiff),
+                advantages: tensor1(
+                    normalise_advantages(&target(&targets.advantages, &p), &p.mask_host),
+                    &self.autodiff,
+                ),
+                returns: tensor1(target(&targets.returns, &p), &self.autodiff),
+                old_values: tensor1(target(&targets.old_values, &p), &self.autodiff),
+                mask: p.mask.clone(),
+                count: p.count,
+            };
+            let terms = loss::ppo_loss(log_pa.clone(), out.log_probs, out.values, &inputs, h.clip);
+            let l = terms.policy.clone() + terms.value.clone().mul_scalar(h.value_coef)
+                - terms.entropy.clone().mul_scalar(h.entropy_coef);
+            total = Some(l);
+            reported.extend([terms.policy, terms.value, terms.entropy]);
+            ppo_host = Some((log_pa.detach(), old_log_probs, p.mask_host.clone(), p.count));
+        }
+        let mut sl_host = None;
+        if let Some(batch) = sl {
+            let p = prepare(&leaves, &c, batch, &self.autodiff);
+            let out = forward(&leaves, &c, &p);
+            let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
+            let l = loss::sl_loss(log_pa, &p.mask, p.count);
+            total = Some(match total {
+                Some(t) => t + l.clone().mul_scalar(beta),
+                None => l.clone().mul_scalar(beta),
+            });
+            reported.push(l);
+            sl_host = Some((out.raw.detach(), p));
+        }
+        let total = total.expect("a batch was given");
+
+        // Read the reported terms before backward consumes the graph.
+        let values = network::to_vec(Tensor::cat(
+            reported.into_iter().map(|t| t.detach()).collect(),
+            0,
+        ));
+        let mut values = values.into_iter();
+        if let Some((log_pa, old, mask, count)) = ppo_host {
+            stats.policy_loss = values.next().unwrap_or_default();
+            stats.value_loss = values.next().unwrap_or_default();
+            stats.entropy = values.next().unwrap_or_default();
+            let log_pa = network::to_vec(log_pa);
+            let (mut kl, mut clipped) = (0.0f32, 0.0f32);
+            for ((lp, o), m) in log_pa.iter().zip(&old).zip(&mask) {
+                if *m != 0.0 {
+                    let d = lp - o;
+                    kl += 0.5 * d * d;
+                    if (d.exp() - 1.0).abs() > h.clip {
+                        clipped += 1.0;
+                    }
+                }
+            }
+            stats.approx_kl = kl / count;
+            stats.clip_fraction = clipped / count;
+        }
+        if let Some((raw, p)) = sl_host {
+            stats.sl_loss = values.next().unwrap_or_default();
+            stats.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c.n_actions());
+        }
+
+        let grads = total.backward();
+        let params = leaves.tensors();
+        let grads: Vec<Tensor<2>> = params
+            .iter()
+            .map(|p| {
+                p.grad(&grads)
+                    .unwrap_or_else(|| p.clone().inner().zeros_like())
+            })
+            .collect();
+        let norm = Adam::global_norm(&grads);
+        stats.grad_norm = norm;
+        let scale = if norm.is_finite() && norm > h.max_grad_norm {
+            h.max_grad_norm / norm
+        } else {
+            1.0
+        };
+        let params = self.net.tensors();
+        self.net = Net::from_tensors(self.adam.step(params, grads, h.lr, scale));
+        stats
+    }
+
+    /// Logits (B × T × A) and values (B × T) for a batch, batch-major, without a gradient
+    /// step.
+    ///
+    /// # Panics
+    /// As [`Trainer::step`], for a malformed batch.
+    pub fn evaluate(&self, batch: &SequenceBatch) -> (Vec<f32>, Vec<f32>) {
+        let c = &self.config;
+        let p = prepare(&self.net, c, batch, &self.device);
+        let raw = network::to_vec(forward(&self.net, c, &p).raw);
+        let a = c.n_actions();
+        let n = p.b * p.t;
+        let mut logits = vec![0.0f32; n * a];
+        let mut values = vec![0.0f32; n];
+        for (row, out) in raw.chunks_exact(a + 1).enumerate() {
+            let i = p.batch_index(row);
+            logits[i * a..(i + 1) * a].copy_from_slice(&out[..a]);
+            values[i] = out[a];
+        }
+        (logits, values)
+    }
+
+    /// Weights for the actors, read by [`crate::Inference::from_weights`] and
+    /// [`crate::Inference::load_weights`].
+    pub fn weights(&self) -> Vec<u8> {
+        weights::encode_weights(&self.config, &self.net.values())
+    }
+
+    /// Model, optimiser state and hyper-parameters, read by [`Trainer::from_checkpoint`].
+    pub fn checkpoint(&self) -> Vec<u8> {
+        let weights = self.weights();
+        let shapes = network::shapes(&self.config);
+        let moments = |v: &[Tensor<2>]| v.iter().cloned().map(network::to_vec).collect::<Vec<_>>();
+        let mut w = Writer::with_header(CHECKPOINT_MAGIC, 3 * weights.len());
+        let h = &self.hyper;
+        w.f64(h.lr);
+        w.f32(h.clip);
+        w.f32(h.value_coef);
+        w.f32(h.entropy_coef);
+        w.f32(h.max_grad_norm);
+        w.u64(self.adam.steps);
+        w.u64(weights.len() as u64);
+        w.bytes.extend_from_slice(&weights);
+        w.tensors(&shapes, &moments(&self.adam.m));
+        w.tensors(&shapes, &moments(&self.adam.v));
+        w.finish()
+    }
+
+    /// A trainer restored from [`Trainer::checkpoint`]: it continues exactly where the
+    /// original was.
+    pub fn from_checkpoint(bytes: &[u8]) -> Result<Self, PolicyError> {
+        let mut r = Reader::open(bytes, CHECKPOINT_MAGIC, "checkpoint")?;
+        let hyper = PpoHyper {
+            lr: r.f64("hyper-parameters")?,
+            clip: r.f32("hyper-parameters")?,
+            value_coef: r.f32("hyper-parameters")?,
+            entropy_coef: r.f32("hyper-parameters")?,
+            max_grad_norm: r.f32("hyper-parameters")?,
+        };
+        let finite = [
+            hyper.lr as f32,
+            hyper.clip,
+            hyper.value_coef,
+            hyper.entropy_coef,
+            hyper.max_grad_norm,
+        ];
+        if !finite.iter().all(|x| x.is_finite()) {
+            return Err(PolicyError::Corrupt("non-finite hyper-parameter".into()));
+        }
+        let steps = r.u64("optimiser step count")?;
+        let len = r.u64("weights length")?;
+        let len = usize::try_from(len).map_err(|_| PolicyError::Truncated { what: "weights" })?;
+        let (config, values) = weights::decode_weights(r.bytes(len, "weights")?)?;
+        let m = r.tensors(&config, "optimiser first moments")?;
+        let v = r.tensors(&config, "optimiser second moments")?;
+        r.finish()?;
+        let device = backend::device();
+        let net = Net::from_values(&config, values, &device);
+        let adam = Adam {
+            m: Net::from_values(&config, m, &device).tensors(),
+            v: Net::from_values(&config, v, &device).tensors(),
+            steps,
+        };
+        Ok(Trainer {
+            config,
+            hyper,
+            autodiff: backend::autodiff_device(),
+            device,
+            net,
+            adam,
+        })
+    }
+}
+
+/// Fraction of real SL steps whose arg-max action is the demo's action.
+fn sl_accuracy(raw: &[f32], p: &Prepared, a: usize) -> f32 {
+    let mut hits = 0.0f32;
+    for (row, out) in raw.chunks_exact(a + 1).enumerate() {
+        if p.mask_host[row] == 0.0 {
+            continue;
+        }
+        let logits = &out[..a];
+        let best = (0..a)
+            .max_by(|&i, &j| logits[i].total_cmp(&logits[j]).then(j.cmp(&i)))
+            .expect("at least one action");
+        if best == p.actions_host[row] as usize {
+            hits += 1.0;
+        }
+    }
+    hits / p.count
+}

@@ -1,0 +1,618 @@
+//! Behaviour of the policy crate through its public API.
+
+use policy::{
+    Inference, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer,
+    WEIGHTS_FORMAT_VERSION,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn config() -> PolicyConfig {
+    PolicyConfig::categorical(3, 5)
+}
+
+fn uniform(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-scale..scale)).collect()
+}
+
+/// A batch with random features, demo chunks that change (with a reset) part-way through some
+/// sequences, a non-zero h0 for a sequence that never resets, and padding at the end of one.
+fn random_batch(c: &PolicyConfig, b: usize, t: usize, seed: u64) -> SequenceBatch {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (l, f) = (c.demo_len, c.feature_dim);
+    let mut demo_features = Vec::new();
+    let mut reset = Vec::new();
+    for seq in 0..b {
+        let switch = if seq % 3 == 2 {
+            usize::MAX
+        } else {
+            2 + seq % (t - 2)
+        };
+        let mut chunk = uniform(&mut rng, l * f, 1.0);
+        // The last chunk of a demo is zero-padded.
+        chunk[(l - 3) * f..].iter_mut().for_each(|x| *x = 0.0);
+        for step in 0..t {
+            if step == switch {
+                chunk = uniform(&mut rng, l * f, 1.0);
+            }
+            demo_features.extend_from_slice(&chunk);
+            reset.push(step == 0 && seq % 3 != 2 || step == switch);
+        }
+    }
+    let mut mask = vec![1.0; b * t];
+    mask[(b - 1) * t + t - 2..b * t]
+        .iter_mut()
+        .for_each(|m| *m = 0.0);
+    SequenceBatch {
+        b,
+        t,
+        demo_features,
+        features: uniform(&mut rng, b * t * f, 1.0),
+        reset,
+        h0: uniform(&mut rng, b * c.hidden, 0.5),
+        actions: (0..b * t)
+            .map(|_| rng.random_range(0..c.n_actions() as u32))
+            .collect(),
+        mask,
+    }
+}
+
+fn random_targets(n: usize, seed: u64) -> PpoTargets {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    PpoTargets {
+        old_log_probs: (0..n).map(|_| rng.random_range(-2.0f32..-1.2)).collect(),
+        advantages: uniform(&mut rng, n, 1.0),
+        returns: uniform(&mut rng, n, 1.0),
+        old_values: uniform(&mut rng, n, 0.2),
+    }
+}
+
+/// Replays a batch through `Inference` as the actors would: K = B envs in lockstep, each
+/// demo chunk encoded when it comes into force, the agent state zeroed on reset.
+fn replay(inf: &Inference, batch: &SequenceBatch) -> (Vec<f32>, Vec<f32>) {
+    let c = *inf.config();
+    let (b, t, l, f, hid, a) = (
+        batch.b,
+        batch.t,
+        c.demo_len,
+        c.feature_dim,
+        c.hidden,
+        c.n_actions(),
+    );
+    let chunk = l * f;
+    let mut logits = vec![0.0; b * t * a];
+    let mut values = vec![0.0; b * t];
+    let mut h = batch.h0.clone();
+    let mut demo = vec![0.0; b * c.demo_encoding_len()];
+    let mut out = StepOutput::default();
+    for step in 0..t {
+        let mut x = Vec::new();
+        for seq in 0..b {
+            let i = seq * t + step;
+            let features = &batch.demo_features[i * chunk..(i + 1) * chunk];
+            if step == 0 || features != &batch.demo_features[(i - 1) * chunk..i * chunk] {
+                let enc = inf.encode_demo(features, 1);
+                demo[seq * enc.len()..(seq + 1) * enc.len()].copy_from_slice(&enc);
+            }
+            if batch.reset[i] {
+                h[seq * hid..(seq + 1) * hid]
+                    .iter_mut()
+                    .for_each(|v| *v = 0.0);
+            }
+            x.extend_from_slice(&batch.features[i * f..(i + 1) * f]);
+        }
+        inf.step_into(&demo, &h, &x, b, &mut out);
+        for seq in 0..b {
+            let i = seq * t + step;
+            logits[i * a..(i + 1) * a].copy_from_slice(&out.logits[seq * a..(seq + 1) * a]);
+            values[i] = out.values[seq];
+        }
+        h.clone_from(&out.h);
+    }
+    (logits, values)
+}
+
+fn assert_close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!((x - y).abs() <= tol, "{what}[{i}]: {x} vs {y}");
+    }
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn actor_and_learner_compute_the_same_policy() {
+    let c = config();
+    let mut trainer = Trainer::new(
+        &c,
+        11,
+        PpoHyper {
+            lr: 1e-3,
+            ..PpoHyper::default()
+        },
+    );
+    let batch = random_batch(&c, 6, 9, 1);
+    // Compare trained weights, not only the initial ones.
+    for i in 0..3 {
+        trainer.step(
+            Some((&batch, &random_targets(54, i))),
+            Some(&random_batch(&c, 4, 5, 100 + i)),
+            1.0,
+        );
+    }
+    let inf = Inference::from_weights(&trainer.weights()).expect("weights load");
+    let (logits, values) = trainer.evaluate(&batch);
+    let (actor_logits, actor_values) = replay(&inf, &batch);
+    assert_close(&actor_logits, &logits, 1e-4, "logits");
+    assert_close(&actor_values, &values, 1e-4, "values");
+    // The outputs depend on the inputs (the comparison is not between constants).
+    let spread = logits.iter().cloned().fold(f32::MIN, f32::max)
+        - logits.iter().cloned().fold(f32::MAX, f32::min);
+    assert!(spread > 1e-3, "logits are constant");
+
+    // K = 1 and K = B agree, and the state handed back is the one the next step needs.
+    let single = random_batch(&c, 1, 9, 1);
+    let (l1, v1) = replay(&inf, &single);
+    let (l2, v2) = trainer.evaluate(&single);
+    assert_close(&l1, &l2, 1e-4, "single logits");
+    assert_close(&v1, &v2, 1e-4, "single values");
+}
+
+#[test]
+fn a_reset_in_the_middle_of_a_sequence_restarts_the_agent_state() {
+    let c = config();
+    let trainer = Trainer::new(&c, 5, PpoHyper::default());
+    let mut batch = random_batch(&c, 1, 8, 2);
+    batch.reset = vec![false; 8];
+    batch.reset[4] = true;
+    batch.demo_features = batch.demo_features[..c.demo_len * 3].repeat(8);
+    let (with_reset, _) = trainer.evaluate(&batch);
+    // The same steps from 4 on, as a fresh sequence from a zero state.
+    let a = c.n_actions();
+    let tail = SequenceBatch {
+        b: 1,
+        t: 4,
+        demo_features: batch.demo_features[4 * c.demo_len * 3..].to_vec(),
+        features: batch.features[4 * 3..].to_vec(),
+        reset: vec![true, false, false, false],
+        h0: vec![0.0; c.hidden],
+        actions: batch.actions[4..].to_vec(),
+        mask: vec![1.0; 4],
+    };
+    let (fresh, _) = trainer.evaluate(&tail);
+    assert_close(&with_reset[4 * a..], &fresh, 1e-5, "after reset");
+    batch.reset[4] = false;
+    let (without, _) = trainer.evaluate(&batch);
+    assert!(
+        without[4 * a..]
+            .iter()
+            .zip(&fresh)
+            .any(|(x, y)| (x - y).abs() > 1e-5),
+        "reset had no effect"
+    );
+}
+
+#[test]
+fn weights_round_trip_and_same_seed_gives_same_weights() {
+    let c = config();
+    let trainer = Trainer::new(&c, 21, PpoHyper::default());
+    let bytes = trainer.weights();
+    assert_eq!(&bytes[..8], policy::WEIGHTS_MAGIC.as_slice());
+    let from_bytes = Inference::from_weights(&bytes).unwrap();
+    let fresh = Inference::new(&c, 21);
+    assert_eq!(from_bytes.config(), &c);
+    let batch = random_batch(&c, 2, 4, 3);
+    let (a, va) = replay(&from_bytes, &batch);
+    let (b, vb) = replay(&fresh, &batch);
+    assert_eq!(bits(&a), bits(&b));
+    assert_eq!(bits(&va), bits(&vb));
+    assert_eq!(Trainer::new(&c, 21, PpoHyper::default()).weights(), bytes);
+    assert_ne!(Trainer::new(&c, 22, PpoHyper::default()).weights(), bytes);
+
+    // load_weights replaces what an engine computes.
+    let mut other = Inference::new(&c, 99);
+    assert_ne!(bits(&replay(&other, &batch).0), bits(&a));
+    other.load_weights(&bytes).unwrap();
+    assert_eq!(bits(&replay(&other, &batch).0), bits(&a));
+}
+
+#[test]
+fn bad_weights_are_reported_not_loaded() {
+    let c = config();
+    let good = Trainer::new(&c, 1, PpoHyper::default()).weights();
+    let msg = |e: PolicyError| {
+        let s = e.to_string();
+        assert!(!s.contains('\n') && !s.is_empty());
+        s
+    };
+
+    let mut wrong_magic = good.clone();
+    wrong_magic[0] ^= 0xff;
+    let e = Inference::from_weights(&wrong_magic).err().unwrap();
+    assert!(matches!(e, PolicyError::BadMagic { .. }));
+    assert!(msg(e).contains("magic"));
+
+    let mut wrong_version = good.clone();
+    wrong_version[8..12].copy_from_slice(&(WEIGHTS_FORMAT_VERSION + 1).to_le_bytes());
+    let e = Inference::from_weights(&wrong_version).err().unwrap();
+    assert!(matches!(e, PolicyError::UnsupportedVersion { .. }));
+    assert!(msg(e).contains(&format!("{}", WEIGHTS_FORMAT_VERSION + 1)));
+
+    for len in [
+        0,
+        5,
+        11,
+        20,
+        40,
+        good.len() / 2,
+        good.len() - 9,
+        good.len() - 1,
+    ] {
+        let e = Inference::from_weights(&good[..len]).err().unwrap();
+        assert!(
+            matches!(
+                e,
+                PolicyError::Truncated { .. } | PolicyError::BadMagic { .. }
+            ),
+            "cut at {len}: {e}"
+        );
+        let s = msg(e);
+        assert!(len < 8 || s.contains("truncated"), "{s}");
+    }
+
+    let mut flipped = good.clone();
+    let mid = good.len() / 2;
+    flipped[mid] ^= 0x10;
+    assert_eq!(
+        Inference::from_weights(&flipped).err(),
+        Some(PolicyError::ChecksumMismatch)
+    );
+
+    let mut trailing = good.clone();
+    trailing.push(0);
+    assert!(matches!(
+        Inference::from_weights(&trailing).err(),
+        Some(PolicyError::Corrupt(_))
+    ));
+
+    // A network of another shape: rejected by load_weights, accepted by from_weights.
+    let other = PolicyConfig::categorical(3, 18);
+    let other_bytes = Trainer::new(&other, 1, PpoHyper::default()).weights();
+    let mut engine = Inference::new(&c, 1);
+    let e = engine.load_weights(&other_bytes).err().unwrap();
+    assert!(matches!(e, PolicyError::ConfigMismatch { .. }));
+    assert!(msg(e).contains("n_actions: 18"));
+    assert_eq!(
+        Inference::from_weights(&other_bytes).unwrap().config(),
+        &other
+    );
+
+    // Weights are not a checkpoint, and a checkpoint is not weights.
+    assert!(matches!(
+        Trainer::from_checkpoint(&good).err(),
+        Some(PolicyError::BadMagic { .. })
+    ));
+    let ckpt = Trainer::new(&c, 1, PpoHyper::default()).checkpoint();
+    assert!(matches!(
+        Inference::from_weights(&ckpt).err(),
+        Some(PolicyError::BadMagic { .. })
+    ));
+    for len in [0, 10, 30, 60, ckpt.len() / 2, ckpt.len() - 1] {
+        assert!(
+            Trainer::from_checkpoint(&ckpt[..len]).is_err(),
+            "checkpoint cut at {len}"
+        );
+    }
+    let mut flipped = ckpt.clone();
+    flipped[ckpt.len() - 100] ^= 1;
+    assert!(Trainer::from_checkpoint(&flipped).is_err());
+}
+
+#[test]
+fn checkpoint_resumes_training_identically() {
+    let c = config();
+    let hyper = PpoHyper {
+        lr: 7e-4,
+        clip: 0.2,
+        value_coef: 0.4,
+        entropy_coef: 0.02,
+        max_grad_norm: 0.7,
+    };
+    let mut a = Trainer::new(&c, 3, hyper);
+    let batch = random_batch(&c, 4, 6, 7);
+    let sl = random_batch(&c, 3, 5, 8);
+    for i in 0..3 {
+        a.step(Some((&batch, &random_targets(24, i))), Some(&sl), 2.0);
+    }
+    let mut b = Trainer::from_checkpoint(&a.checkpoint()).expect("checkpoint loads");
+    assert_eq!(b.hyper(), &hyper);
+    assert_eq!(b.updates(), 3);
+    assert_eq!(b.weights(), a.weights());
+    let targets = random_targets(24, 9);
+    let sa = a.step(Some((&batch, &targets)), Some(&sl), 2.0);
+    let sb = b.step(Some((&batch, &targets)), Some(&sl), 2.0);
+    assert_eq!(sa, sb);
+    assert_eq!(a.weights(), b.weights());
+    // A restored trainer writes the same checkpoint, byte for byte.
+    assert_eq!(
+        Trainer::from_checkpoint(&a.checkpoint())
+            .unwrap()
+            .checkpoint(),
+        a.checkpoint()
+    );
+}
+
+/// Weights after a few PPO + SL steps from seed 17, as a digest.
+fn training_digest() -> u64 {
+    let c = config();
+    let mut t = Trainer::new(&c, 17, PpoHyper::default());
+    let batch = random_batch(&c, 32, 16, 4);
+    let sl = random_batch(&c, 32, 8, 5);
+    for i in 0..3 {
+        t.step(Some((&batch, &random_targets(32 * 16, i))), Some(&sl), 1.0);
+    }
+    t.weights().iter().fold(0xcbf29ce484222325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x100000001b3)
+    })
+}
+
+#[test]
+fn same_seed_gives_bit_identical_training() {
+    let c = config();
+    let run = || {
+        let mut t = Trainer::new(&c, 17, PpoHyper::default());
+        let batch = random_batch(&c, 8, 8, 4);
+        let sl = random_batch(&c, 8, 4, 5);
+        let stats: Vec<_> = (0..3)
+            .map(|i| t.step(Some((&batch, &random_targets(64, i))), Some(&sl), 1.0))
+            .collect();
+        (t.weights(), stats)
+    };
+    let (w1, s1) = run();
+    let (w2, s2) = run();
+    assert_eq!(w1, w2);
+    assert_eq!(s1, s2);
+    assert_ne!(
+        w1,
+        Trainer::new(&c, 17, PpoHyper::default()).weights(),
+        "training changed nothing"
+    );
+}
+
+/// Run by `training_does_not_depend_on_the_thread_count` in a child process.
+#[test]
+#[ignore = "helper, run by training_does_not_depend_on_the_thread_count"]
+fn training_digest_child() {
+    println!("DIGEST {:016x}", training_digest());
+}
+
+#[test]
+fn training_does_not_depend_on_the_thread_count() {
+    let digest = |threads: &str| {
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "training_digest_child",
+                "--exact",
+                "--ignored",
+                "--nocapture",
+                "--test-threads=1",
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("child test runs");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "child failed: {stdout}");
+        stdout
+            .lines()
+            .find_map(|l| l.split("DIGEST ").nth(1).map(str::to_owned))
+            .expect("digest printed")
+    };
+    let one = digest("1");
+    assert_eq!(one, digest("2"));
+    assert_eq!(one, digest("4"));
+}
+
+#[test]
+fn masked_steps_contribute_nothing() {
+    let c = config();
+    let batch = random_batch(&c, 3, 6, 12);
+    let targets = random_targets(18, 13);
+    let mut garbage = batch.clone();
+    let mut garbage_targets = targets.clone();
+    for i in 0..18 {
+        if batch.mask[i] == 0.0 {
+            garbage.actions[i] = 4_000_000;
+            garbage.features[i * 3..i * 3 + 3].copy_from_slice(&[9.0, -7.0, 3.0]);
+            garbage_targets.old_log_probs[i] = f32::NAN;
+            garbage_targets.advantages[i] = 1e6;
+            garbage_targets.returns[i] = f32::INFINITY;
+            garbage_targets.old_values[i] = -3.0;
+        }
+    }
+    let mut a = Trainer::new(&c, 2, PpoHyper::default());
+    let mut b = Trainer::new(&c, 2, PpoHyper::default());
+    let sa = a.step(Some((&batch, &targets)), Some(&batch), 1.0);
+    let sb = b.step(Some((&garbage, &garbage_targets)), Some(&garbage), 1.0);
+    assert!(sa.policy_loss.is_finite() && sa.grad_norm > 0.0);
+    assert_eq!(sa, sb);
+    assert_eq!(a.weights(), b.weights());
+}
+
+fn log_softmax(logits: &[f32]) -> Vec<f32> {
+    let max = logits.iter().cloned().fold(f32::MIN, f32::max);
+    let lse = max + logits.iter().map(|l| (l - max).exp()).sum::<f32>().ln();
+    logits.iter().map(|l| l - lse).collect()
+}
+
+#[test]
+fn sl_loss_is_the_mean_negative_log_likelihood_of_the_demo_actions() {
+    let c = config();
+    let mut t = Trainer::new(&c, 8, PpoHyper::default());
+    let batch = random_batch(&c, 4, 5, 30);
+    let (logits, _) = t.evaluate(&batch);
+    let a = c.n_actions();
+    let (mut nll, mut n) = (0.0f32, 0.0f32);
+    for i in 0..20 {
+        if batch.mask[i] != 0.0 {
+            nll -= log_softmax(&logits[i * a..(i + 1) * a])[batch.actions[i] as usize];
+            n += 1.0;
+        }
+    }
+    let stats = t.step(None, Some(&batch), 1.0);
+    assert!(
+        (stats.sl_loss - nll / n).abs() < 1e-4,
+        "{} vs {}",
+        stats.sl_loss,
+        nll / n
+    );
+    assert_eq!(stats.policy_loss, 0.0);
+}
+
+/// A grid walk: the demo is a path of adjacent cells, the agent stands on the demo's cell t,
+/// and the right action is the move to the demo's next cell (noop at the end of the chunk).
+fn walk_batch(c: &PolicyConfig, b: usize, rng: &mut ChaCha8Rng) -> SequenceBatch {
+    const SIZE: i32 = 10;
+    const MOVES: [(i32, i32); 4] = [(0, -1), (0, 1), (-1, 0), (1, 0)];
+    let (l, f) = (c.demo_len, c.feature_dim);
+    let t = l;
+    let mut batch = SequenceBatch {
+        b,
+        t,
+        h0: vec![0.0; b * c.hidden],
+        ..SequenceBatch::default()
+    };
+    for _ in 0..b {
+        let mut cell = (rng.random_range(0..SIZE), rng.random_range(0..SIZE));
+        let mut path = vec![cell];
+        let mut moves = Vec::new();
+        while path.len() < l {
+            let m = rng.random_range(0..4usize);
+            let next = (cell.0 + MOVES[m].0, cell.1 + MOVES[m].1);
+            if (0..SIZE).contains(&next.0) && (0..SIZE).contains(&next.1) {
+                cell = next;
+                path.push(cell);
+                moves.push(m as u32);
+            }
+        }
+        moves.push(4);
+        let feat = |p: (i32, i32)| [p.0 as f32 / SIZE as f32, p.1 as f32 / SIZE as f32, 1.0];
+        let chunk: Vec<f32> = path.iter().flat_map(|&p| feat(p)).collect();
+        for step in 0..t {
+            batch.demo_features.extend_from_slice(&chunk);
+            batch.features.extend_from_slice(&feat(path[step]));
+            batch.reset.push(step == 0);
+            batch.actions.push(moves[step]);
+            batch.mask.push(1.0);
+        }
+        debug_assert_eq!(chunk.len(), l * f);
+    }
+    batch
+}
+
+#[test]
+fn supervised_imitation_learns_to_follow_the_demo() {
+    let c = config();
+    let mut t = Trainer::new(
+        &c,
+        4,
+        PpoHyper {
+            lr: 3e-3,
+            ..PpoHyper::default()
+        },
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut recent = Vec::new();
+    let mut first = None;
+    for step in 0..800 {
+        let stats = t.step(None, Some(&walk_batch(&c, 32, &mut rng)), 1.0);
+        first.get_or_insert(stats.sl_accuracy);
+        recent.push(stats.sl_accuracy);
+        if recent.len() > 10 {
+            recent.remove(0);
+        }
+        let mean = recent.iter().sum::<f32>() / recent.len() as f32;
+        if recent.len() == 10 && mean > 0.9 {
+            println!(
+                "SL accuracy {mean:.3} after {step} steps (first {:.3})",
+                first.unwrap()
+            );
+            return;
+        }
+    }
+    panic!("SL accuracy stayed at {:?}", recent);
+}
+
+#[test]
+fn ppo_raises_the_probability_of_the_advantageous_action() {
+    let c = config();
+    let mut t = Trainer::new(
+        &c,
+        6,
+        PpoHyper {
+            lr: 1e-3,
+            ..PpoHyper::default()
+        },
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let b = 64;
+    let (l, f) = (c.demo_len, c.feature_dim);
+    let batch = |actions: Vec<u32>| SequenceBatch {
+        b,
+        t: 1,
+        demo_features: vec![0.0; b * l * f],
+        features: vec![0.5; b * f],
+        reset: vec![true; b],
+        h0: vec![0.0; b * c.hidden],
+        actions,
+        mask: vec![1.0; b],
+    };
+    let probe = batch(vec![0; b]);
+    let prob_good = |t: &Trainer| log_softmax(&t.evaluate(&probe).0[..5])[2].exp();
+    let before = prob_good(&t);
+    assert!(
+        (before - 0.2).abs() < 0.05,
+        "initial policy is near uniform: {before}"
+    );
+    for iteration in 0..60 {
+        let (logits, values) = t.evaluate(&probe);
+        let logp = log_softmax(&logits[..5]);
+        let probs: Vec<f32> = logp.iter().map(|l| l.exp()).collect();
+        let actions: Vec<u32> = (0..b)
+            .map(|_| {
+                let mut u = rng.random::<f32>();
+                (0..5)
+                    .find(|&a| {
+                        u -= probs[a];
+                        u < 0.0
+                    })
+                    .unwrap_or(4) as u32
+            })
+            .collect();
+        let targets = PpoTargets {
+            old_log_probs: actions.iter().map(|&a| logp[a as usize]).collect(),
+            advantages: actions
+                .iter()
+                .map(|&a| if a == 2 { 1.0 } else { -1.0 })
+                .collect(),
+            returns: actions
+                .iter()
+                .map(|&a| if a == 2 { 1.0 } else { -1.0 })
+                .collect(),
+            old_values: values.clone(),
+        };
+        let stats = t.step(Some((&batch(actions), &targets)), None, 0.0);
+        if iteration == 0 {
+            assert!(
+                (stats.entropy - 5f32.ln()).abs() < 0.01,
+                "entropy {}",
+                stats.entropy
+            );
+            assert!(stats.approx_kl.abs() < 1e-6 && stats.clip_fraction == 0.0);
+        }
+    }
+    let after = prob_good(&t);
+    assert!(after > 0.6, "π(good) went from {before} to {after}");
+}

@@ -1,0 +1,216 @@
+//! The whole system as processes: `dtsil-run` starts the buffer service, the learner and two
+//! actors on a run of their own, for a short budget.
+
+use integration_tests::*;
+use serde_json::Value;
+use std::fs;
+use std::path::Path;
+
+/// Small settings so a run of a few ten thousand steps makes several updates even in a
+/// debug build.
+const SMALL: [&str; 8] = [
+    "--set",
+    "actors.envs=4",
+    "--set",
+    "ppo.batch_segments=8",
+    "--set",
+    "ppo.minibatches=2",
+    "--set",
+    "ppo.epochs=2",
+];
+
+fn dtsil_run(run: &str, dir: &Path, extra: &[&str]) -> Value {
+    let dir_arg = dir.to_str().unwrap();
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/key_door_treasure.toml"
+    );
+    let mut args = vec![
+        "--config",
+        config,
+        "--run",
+        run,
+        "--run-dir",
+        dir_arg,
+        "--actors",
+        "2",
+    ];
+    args.extend_from_slice(&SMALL);
+    args.extend_from_slice(extra);
+    let out = integration_tests::run("dtsil-run", &args);
+    assert!(
+        out.status.success(),
+        "dtsil-run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), dir_arg);
+    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn dump(dir: &Path, limit: usize) -> Vec<Value> {
+    let data = dir.join("buffer");
+    let out = integration_tests::run(
+        "dtsil-buffer",
+        &[
+            "dump",
+            data.to_str().unwrap(),
+            "--limit",
+            &limit.to_string(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn no_process_of(run: &str) -> bool {
+    let out = std::process::Command::new("pgrep")
+        .args(["-f", &format!("--run {run}")])
+        .output()
+        .unwrap();
+    out.stdout.is_empty()
+}
+
+#[test]
+fn the_system_trains_and_stops_cleanly() {
+    let run = unique_run("sys");
+    let dir = scratch_dir(&run).join("run");
+    let summary = dtsil_run(&run, &dir, &["--steps", "40000"]);
+
+    // Episodes flowed and the buffer grew.
+    assert!(
+        summary["env_steps"].as_u64().unwrap() >= 40_000,
+        "{summary}"
+    );
+    assert!(summary["episodes"].as_u64().unwrap() > 500, "{summary}");
+    assert!(
+        summary["distinct_embeddings"].as_u64().unwrap() > 20,
+        "{summary}"
+    );
+    assert_eq!(summary["ended_by"], "step budget");
+    // The learner updated, and the actors picked up newer weights as it did.
+    let updates = summary["updates"].as_u64().unwrap();
+    assert!(updates >= 3, "{summary}");
+    let episodes = dump(&dir, usize::MAX);
+    let versions: Vec<u64> = episodes
+        .iter()
+        .map(|e| e["header"]["weight_version"].as_u64().unwrap())
+        .collect();
+    assert_eq!(versions[0], 0);
+    assert!(
+        *versions.iter().max().unwrap() >= 2,
+        "versions seen: {:?}",
+        versions.last()
+    );
+    for actor in 0..2 {
+        let mine: Vec<u64> = episodes
+            .iter()
+            .filter(|e| e["header"]["actor"] == actor)
+            .map(|e| e["header"]["weight_version"].as_u64().unwrap())
+            .collect();
+        assert!(!mine.is_empty());
+        assert!(
+            mine.windows(2).all(|w| w[0] <= w[1]),
+            "actor {actor} went back in versions"
+        );
+    }
+    // Metrics, a checkpoint, the curves.
+    let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    assert_eq!(metrics.lines().count() as u64, updates);
+    assert!(dir.join("checkpoint.bin").exists());
+    assert!(dir.join("curves.png").exists());
+    // Everything stopped and nothing is left in shared memory.
+    assert!(no_process_of(&run));
+    assert!(
+        leftover_ipc_files(&run).is_empty(),
+        "{:?}",
+        leftover_ipc_files(&run)
+    );
+}
+
+#[test]
+fn sync_mode_repeats_the_run_episode_for_episode() {
+    let first = unique_run("sync-a");
+    let second = unique_run("sync-b");
+    let (da, db) = (
+        scratch_dir(&first).join("run"),
+        scratch_dir(&second).join("run"),
+    );
+    let opts = ["--sync", "--seed", "5", "--steps", "20000"];
+    dtsil_run(&first, &da, &opts);
+    dtsil_run(&second, &db, &opts);
+    let (a, b) = (dump(&da, 200), dump(&db, 200));
+    assert_eq!(a.len(), 200);
+    assert_eq!(b.len(), 200);
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x, y, "episode {i} differs");
+    }
+    // Weights changed during those episodes, so the learner took part in the repetition.
+    assert!(
+        a.iter()
+            .any(|e| e["header"]["weight_version"].as_u64().unwrap() >= 2)
+    );
+    assert!(leftover_ipc_files(&first).is_empty() && leftover_ipc_files(&second).is_empty());
+}
+
+#[test]
+fn bad_input_is_a_one_line_error() {
+    let run = unique_run("bad");
+    let dir = scratch_dir(&run);
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--set".into(), "ppo.typo=1".into()], "typo"),
+        (vec!["--set".into(), "ppo.gamma=3".into()], "ppo.gamma"),
+        (
+            vec!["--set".into(), "env.map=/no/such/map.txt".into()],
+            "/no/such/map.txt",
+        ),
+    ];
+    let config = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/key_door_treasure.toml"
+    );
+    for (args, needle) in cases {
+        let mut all = vec![
+            "--config".to_string(),
+            config.into(),
+            "--run".into(),
+            run.clone(),
+        ];
+        all.push("--run-dir".into());
+        all.push(dir.join("r").to_string_lossy().into_owned());
+        all.extend(args);
+        let refs: Vec<&str> = all.iter().map(String::as_str).collect();
+        let out = integration_tests::run("dtsil-run", &refs);
+        assert_eq!(out.status.code(), Some(1), "{refs:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.lines().last().unwrap().starts_with("error:") && err.contains(needle),
+            "{err}"
+        );
+    }
+    // A corrupt checkpoint stops the learner at once.
+    let ckpt = dir.join("checkpoint.bin");
+    fs::write(&ckpt, b"DTSILLRN this is not a checkpoint").unwrap();
+    let out = integration_tests::run(
+        "dtsil-learner",
+        &[
+            "--run",
+            &run,
+            "--run-dir",
+            dir.to_str().unwrap(),
+            "--resume",
+            ckpt.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("is corrupt"), "{err}");
+    assert!(no_process_of(&run));
+}
