@@ -5,6 +5,7 @@
 
 use crate::buffer::{BufferState, TrajectoryBuffer};
 use protocol::Episode;
+use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};
@@ -178,26 +179,20 @@ impl Store {
     /// Writes a snapshot of `buffer` (which must hold exactly the logged episodes).
     pub fn snapshot(&mut self, buffer: &TrajectoryBuffer) -> Result<(), StoreError> {
         self.sync()?;
-        let body = postcard::to_stdvec(&Snapshot {
+        // Serialised from a borrow: the same bytes as `Snapshot`, without copying the state.
+        #[derive(Serialize)]
+        struct SnapshotRef<'a> {
+            log_offset: u64,
+            state: &'a BufferState,
+        }
+        let body = postcard::to_stdvec(&SnapshotRef {
             log_offset: self.log_len,
-            state: buffer.state().clone(),
+            state: buffer.state(),
         })
         .map_err(|e| StoreError(format!("cannot encode a snapshot: {e}")))?;
-        let mut file_bytes = SNAPSHOT_MAGIC.to_vec();
-        file_bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        file_bytes.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        file_bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
-        file_bytes.extend_from_slice(&body);
-        let tmp = self.dir.join(format!("{SNAPSHOT_FILE}.tmp"));
         let path = self.dir.join(SNAPSHOT_FILE);
-        let write = || -> io::Result<()> {
-            let mut f = File::create(&tmp)?;
-            f.write_all(&file_bytes)?;
-            f.sync_all()?;
-            fs::rename(&tmp, &path)?;
-            File::open(&self.dir)?.sync_all()
-        };
-        write().map_err(io_error(&path, "cannot write snapshot"))
+        framed::write(&path, SNAPSHOT_MAGIC, FORMAT_VERSION, &body)
+            .map_err(io_error(&path, "cannot write snapshot"))
     }
 }
 
@@ -292,26 +287,11 @@ fn read_snapshot(path: &Path) -> Result<Snapshot, StoreError> {
             path.display()
         ))
     };
-    let bytes = fs::read(path).map_err(io_error(path, "cannot read snapshot"))?;
-    if bytes.len() < 24 || &bytes[..8] != SNAPSHOT_MAGIC {
-        return Err(corrupt("bad header"));
-    }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
-        return Err(corrupt(&format!(
-            "format version {version}, expected {FORMAT_VERSION}"
-        )));
-    }
-    let crc = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
-    let len = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
-    let body = &bytes[24..];
-    if body.len() as u64 != len {
-        return Err(corrupt("truncated"));
-    }
-    if crc32fast::hash(body) != crc {
-        return Err(corrupt("checksum mismatch"));
-    }
-    postcard::from_bytes(body).map_err(|_| corrupt("undecodable"))
+    let body = framed::read(path, SNAPSHOT_MAGIC, FORMAT_VERSION).map_err(|e| match e {
+        FrameError::Io(e) => io_error(path, "cannot read snapshot")(e),
+        FrameError::Damaged(why) => corrupt(&why),
+    })?;
+    postcard::from_bytes(&body).map_err(|_| corrupt("undecodable"))
 }
 
 #[cfg(test)]

@@ -1,18 +1,16 @@
 //! Learner checkpoints: the trainer (model and optimiser), the counters and the β schedule.
 //! Random draws of the learner derive from (run seed, update), so no RNG state is needed.
 //!
-//! File: `DTSILLRN`, format version (u32), CRC32 of the body (u32), body length (u64),
-//! body = postcard of [`LearnerState`]. Written to a temporary file and renamed.
+//! File: a [`protocol::framed`] file under `DTSILLRN` whose body is the postcard of
+//! [`LearnerState`].
 
 use crate::schedule::BetaSchedule;
+use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
-use std::fs;
-use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DTSILLRN";
 const FORMAT_VERSION: u32 = 1;
-const HEADER_LEN: usize = 24;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearnerState {
@@ -29,19 +27,8 @@ pub struct LearnerState {
 pub fn save(path: &Path, state: &LearnerState) -> Result<(), String> {
     let body =
         postcard::to_stdvec(state).map_err(|e| format!("cannot encode a checkpoint: {e}"))?;
-    let mut bytes = MAGIC.to_vec();
-    bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    bytes.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-    bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&body);
-    let tmp = path.with_extension("tmp");
-    let write = || -> std::io::Result<()> {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(&bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    };
-    write().map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
+    framed::write(path, MAGIC, FORMAT_VERSION, &body)
+        .map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
 }
 
 pub fn load(path: &Path) -> Result<LearnerState, String> {
@@ -51,36 +38,23 @@ pub fn load(path: &Path) -> Result<LearnerState, String> {
             path.display()
         )
     };
-    let bytes = fs::read(path).map_err(|e| {
-        format!(
+    let body = framed::read(path, MAGIC, FORMAT_VERSION).map_err(|e| match e {
+        FrameError::Io(e) => format!(
             "cannot read checkpoint {}: {e} (give the checkpoint.bin of a run folder to --resume)",
             path.display()
-        )
+        ),
+        FrameError::Damaged(why) if why == "bad header" => {
+            corrupt("not a dtsil learner checkpoint")
+        }
+        FrameError::Damaged(why) => corrupt(&why),
     })?;
-    if bytes.len() < HEADER_LEN || &bytes[..8] != MAGIC {
-        return Err(corrupt("not a dtsil learner checkpoint"));
-    }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
-        return Err(corrupt(&format!(
-            "format version {version}, expected {FORMAT_VERSION}"
-        )));
-    }
-    let crc = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
-    let len = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
-    let body = &bytes[HEADER_LEN..];
-    if body.len() as u64 != len {
-        return Err(corrupt("truncated"));
-    }
-    if crc32fast::hash(body) != crc {
-        return Err(corrupt("checksum mismatch"));
-    }
-    postcard::from_bytes(body).map_err(|_| corrupt("undecodable"))
+    postcard::from_bytes(&body).map_err(|_| corrupt("undecodable"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
 
     fn state() -> LearnerState {
         LearnerState {

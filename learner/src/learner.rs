@@ -43,7 +43,6 @@ pub struct Learner<'a> {
     run_dir: PathBuf,
     started: Instant,
     steps_at_start: Option<u64>,
-    dropped_segments: u64,
     rejected_rollouts: u64,
 }
 
@@ -142,7 +141,6 @@ pub fn run_learner(
         run_dir: run_dir.to_owned(),
         started: Instant::now(),
         steps_at_start: None,
-        dropped_segments: 0,
         rejected_rollouts: 0,
         config,
     };
@@ -178,12 +176,6 @@ pub fn run_learner(
                         version: rollout.weight_version,
                         segment,
                     });
-                }
-                // Actors never wait in async mode; when the learner falls behind, the
-                // oldest segments (the most off-policy) go.
-                while queue.len() > 4 * batch_segments {
-                    queue.pop_front();
-                    learner.dropped_segments += 1;
                 }
             }
         }
@@ -223,6 +215,10 @@ pub fn run_learner(
             continue;
         }
         if idle {
+            learner
+                .weights
+                .serve_newcomers()
+                .map_err(|e| e.to_string())?;
             endpoint.keep_running(Duration::from_millis(1));
         }
     }
@@ -393,7 +389,6 @@ impl Learner<'_> {
             "policy_lag": lag,
             "segments": batch.len(),
             "steps_trained": steps,
-            "segments_dropped": self.dropped_segments,
             "rollouts_rejected": self.rejected_rollouts,
             "update_s": update_started.elapsed().as_secs_f64(),
         });

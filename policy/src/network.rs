@@ -130,10 +130,21 @@ pub(crate) struct DemoEncoding {
 
 impl DemoEncoding {
     /// The encodings of the chunks `index` `[m]` (rows may repeat), `[m, L, H]` each.
+    ///
+    /// Selects whole `[L·H]` rows of a 2-D view: flex's select and its backward (a scatter-add)
+    /// have a fast path for 2-D tensors and walk 3-D ones element by element.
     pub fn select(&self, index: Tensor<1, Int>) -> DemoEncoding {
+        let [n, l, h] = self.values.dims();
+        let m = index.dims()[0];
+        let rows = |t: &Tensor<3>| {
+            t.clone()
+                .reshape([n, l * h])
+                .select(0, index.clone())
+                .reshape([m, l, h])
+        };
         DemoEncoding {
-            values: self.values.clone().select(0, index.clone()),
-            keys: self.keys.clone().select(0, index),
+            values: rows(&self.values),
+            keys: rows(&self.keys),
         }
     }
 }

@@ -73,6 +73,10 @@ pub struct ActorsConfig {
     pub envs: usize,
     /// T: steps per env in one rollout segment.
     pub rollout_len: usize,
+    /// Async mode: how many rounds an actor may run ahead of what the learner has trained
+    /// on before it waits for newer weights (bounded staleness; keeps the policy lag small
+    /// and leaves the CPU to the learner instead of acting steps nobody learns from).
+    pub max_rounds_ahead: usize,
 }
 
 impl Default for ActorsConfig {
@@ -81,6 +85,7 @@ impl Default for ActorsConfig {
             count: 2,
             envs: 16,
             rollout_len: 32,
+            max_rounds_ahead: 2,
         }
     }
 }

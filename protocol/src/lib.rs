@@ -8,6 +8,7 @@ pub mod codec;
 pub mod config;
 pub mod embedding;
 pub mod episode;
+pub mod framed;
 pub mod messages;
 pub mod rollout;
 pub mod run;

@@ -593,6 +593,16 @@ pub struct WeightsPublisher {
 }
 
 impl WeightsPublisher {
+    /// Hands the newest weights to subscribers that connected since the last send: iceoryx2
+    /// delivers a publisher's history only when the publisher looks for new connections, so
+    /// a learner waiting for rollouts must look now and then or new actors wait forever.
+    pub fn serve_newcomers(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(iox("connecting new weights subscribers"))
+    }
+
     pub fn publish(&mut self, weights: &Weights) -> Result<(), IpcError> {
         codec::encode_into(weights, &mut self.scratch);
         self.publisher

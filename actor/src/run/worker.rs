@@ -216,8 +216,12 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         }
         round += 1;
 
-        let wanted = sync.then_some(round);
-        let timeout = if sync {
+        let wanted = if sync {
+            Some(round)
+        } else {
+            staleness_bound(config, round)
+        };
+        let timeout = if wanted.is_some() {
             IPC_TIMEOUT * 10
         } else {
             Duration::ZERO
@@ -230,7 +234,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                 version = w.version;
             }
             Some(_) => {}
-            None if sync => break,
+            None if wanted.is_some() => break,
             None => {}
         }
     }
@@ -242,6 +246,18 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         env_steps as f64 / secs.max(1e-9)
     );
     Ok(())
+}
+
+/// Async mode's bounded staleness: before round `next_round`, the weights must have seen
+/// the updates that all rounds up to `next_round − max_rounds_ahead` of every actor feed
+/// (`batch_segments` segments per update, `envs` per round and actor). `None` when no wait
+/// is needed yet.
+fn staleness_bound(config: &ExperimentConfig, next_round: u64) -> Option<u64> {
+    let ahead = config.actors.max_rounds_ahead as u64;
+    let rounds = next_round.checked_sub(ahead)?;
+    let segments = rounds * (config.actors.count * config.actors.envs) as u64;
+    let updates = segments / config.ppo.batch_segments as u64;
+    (updates > 0).then_some(updates)
 }
 
 fn header(actor: u32, env: usize, episode: u64) -> EpisodeHeader {
@@ -372,6 +388,22 @@ pub fn sample_categorical(logits: &[f32], rng: &mut ChaCha8Rng) -> (u32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn actors_run_at_most_the_allowed_rounds_ahead() {
+        let mut config = ExperimentConfig::default();
+        config.actors.count = 2;
+        config.actors.envs = 16;
+        config.ppo.batch_segments = 32;
+        config.actors.max_rounds_ahead = 2;
+        // One update per round of both actors: round r needs the updates of rounds < r − 1.
+        assert_eq!(staleness_bound(&config, 0), None);
+        assert_eq!(staleness_bound(&config, 2), None);
+        assert_eq!(staleness_bound(&config, 3), Some(1));
+        assert_eq!(staleness_bound(&config, 10), Some(8));
+        config.actors.count = 1;
+        assert_eq!(staleness_bound(&config, 10), Some(4));
+    }
 
     #[test]
     fn categorical_sampling_follows_the_softmax() {

@@ -1,0 +1,93 @@
+//! Whole-file records that must survive crashes and reveal damage (buffer snapshots, learner
+//! checkpoints): `MAGIC` (8 bytes), format version (u32), CRC32 of the body (u32), body
+//! length (u64), body. Written to a temporary file, fsync'd and renamed, so a crash leaves
+//! the old file or the new one, never half of one.
+
+use std::fs;
+use std::io::Write;
+use std::path::Path;
+
+const HEADER_LEN: usize = 24;
+
+/// Writes `body` framed under `magic` and `version` to `path`, atomically.
+pub fn write(path: &Path, magic: &[u8; 8], version: u32, body: &[u8]) -> std::io::Result<()> {
+    let mut bytes = Vec::with_capacity(HEADER_LEN + body.len());
+    bytes.extend_from_slice(magic);
+    bytes.extend_from_slice(&version.to_le_bytes());
+    bytes.extend_from_slice(&crc32fast::hash(body).to_le_bytes());
+    bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(body);
+    let mut tmp_name = path.file_name().unwrap_or_default().to_owned();
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
+    let mut f = fs::File::create(&tmp)?;
+    f.write_all(&bytes)?;
+    f.sync_all()?;
+    fs::rename(&tmp, path)?;
+    // The rename itself must reach the disk too.
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::File::open(dir)?.sync_all()?;
+    }
+    Ok(())
+}
+
+/// Why a framed file could not be read.
+#[derive(Debug)]
+pub enum FrameError {
+    Io(std::io::Error),
+    /// The damage, in a few words ("checksum mismatch", …).
+    Damaged(String),
+}
+
+/// Reads the body of a framed file, checking magic, version, length and checksum.
+pub fn read(path: &Path, magic: &[u8; 8], version: u32) -> Result<Vec<u8>, FrameError> {
+    let bytes = fs::read(path).map_err(FrameError::Io)?;
+    let damaged = |why: &str| FrameError::Damaged(why.to_owned());
+    if bytes.len() < HEADER_LEN || &bytes[..8] != magic {
+        return Err(damaged("bad header"));
+    }
+    let found = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if found != version {
+        return Err(FrameError::Damaged(format!(
+            "format version {found}, expected {version}"
+        )));
+    }
+    let crc = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
+    let len = u64::from_le_bytes(bytes[16..24].try_into().expect("8 bytes"));
+    let body = &bytes[HEADER_LEN..];
+    if body.len() as u64 != len {
+        return Err(damaged("truncated"));
+    }
+    if crc32fast::hash(body) != crc {
+        return Err(damaged("checksum mismatch"));
+    }
+    Ok(body.to_vec())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_names_damage() {
+        let dir = std::env::temp_dir().join(format!("dtsil-framed-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("x.bin");
+        write(&path, b"TESTMAGC", 3, b"hello").unwrap();
+        assert_eq!(read(&path, b"TESTMAGC", 3).unwrap(), b"hello");
+        let why = |r: Result<Vec<u8>, FrameError>| match r {
+            Err(FrameError::Damaged(w)) => w,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(why(read(&path, b"OTHERMAG", 3)), "bad header");
+        assert!(why(read(&path, b"TESTMAGC", 4)).contains("format version 3"));
+        let mut bytes = fs::read(&path).unwrap();
+        *bytes.last_mut().unwrap() ^= 1;
+        fs::write(&path, &bytes).unwrap();
+        assert_eq!(why(read(&path, b"TESTMAGC", 3)), "checksum mismatch");
+        bytes.pop();
+        fs::write(&path, &bytes).unwrap();
+        assert_eq!(why(read(&path, b"TESTMAGC", 3)), "truncated");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}
