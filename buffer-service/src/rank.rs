@@ -71,6 +71,15 @@ impl Ranking {
         self.order.values().copied()
     }
 
+    /// How many of the best `k` entries return at least `floor`.
+    pub fn count_at_least(&self, k: usize, floor: f64) -> usize {
+        self.order
+            .keys()
+            .take(k)
+            .take_while(|key| key.ret >= floor)
+            .count()
+    }
+
     /// How many entries the top `fraction` holds: ⌊fraction · N⌋, at least one.
     pub fn top_count(&self, fraction: f64) -> usize {
         ((self.order.len() as f64 * fraction).floor() as usize).clamp(1, self.order.len().max(1))
@@ -92,6 +101,9 @@ mod tests {
         assert_eq!(r.iter().collect::<Vec<_>>(), vec![2, 1, 0, 3]);
         assert_eq!(r.best(), Some(2));
         assert_eq!(r.top_count(0.01), 1);
+        assert_eq!(r.count_at_least(4, 8.0), 2);
+        assert_eq!(r.count_at_least(4, 5.0), 3);
+        assert_eq!(r.count_at_least(1, 8.0), 1);
         r.remove(&RankKey::new(8.0, 20, e(2)));
         assert_eq!(r.best(), Some(1));
     }

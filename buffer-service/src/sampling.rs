@@ -35,17 +35,27 @@ pub fn sample_exploration(buffer: &TrajectoryBuffer, rng: &mut impl Rng) -> Opti
     buffer.weights().sample(rng.random::<f64>())
 }
 
-/// Imitation: an entry drawn uniformly among the top `fraction` by (return desc, length asc).
+/// Imitation (Alg. 3's "trajectories reaching near-optimal score", Appendix E's top 1%): an
+/// entry drawn uniformly among the top `fraction` by (return desc, length asc), leaving out
+/// those below `floor` (the satisfactory return that switched to imitation) as long as one
+/// reaches it. Without the floor, on a small buffer the top 1% would hold the suboptimal
+/// runners-up (on Key-Door-Treasure: 3 entries of 335, one of return 8, two of return 3).
 pub fn sample_imitation(
     buffer: &TrajectoryBuffer,
     fraction: f64,
+    floor: Option<f64>,
     rng: &mut impl Rng,
 ) -> Option<usize> {
     if buffer.is_empty() {
         return None;
     }
-    let k = buffer.ranking().top_count(fraction);
-    buffer.ranking().iter().nth(rng.random_range(0..k))
+    let ranking = buffer.ranking();
+    let top = ranking.top_count(fraction);
+    let k = match floor {
+        Some(floor) => ranking.count_at_least(top, floor).max(1),
+        None => top,
+    };
+    ranking.iter().nth(rng.random_range(0..k))
 }
 
 /// Alg. 3: SampleDemo. `None` while the buffer is empty (the actor then uses the all-zero
@@ -73,7 +83,11 @@ fn sample_entry(
     }
     let mode = draw_mode(buffer, config, rng);
     let i = match mode {
-        DemoMode::Imitate => sample_imitation(buffer, config.top_fraction, rng),
+        DemoMode::Imitate => {
+            let floor =
+                (config.switch == SwitchRule::Threshold).then_some(config.satisfactory_return);
+            sample_imitation(buffer, config.top_fraction, floor, rng)
+        }
         _ => sample_exploration(buffer, rng),
     }?;
     Some((mode, i))
@@ -217,6 +231,41 @@ mod tests {
         keys.sort();
         assert_eq!(keys, vec![298, 299, 1001]);
         assert!(seen.values().all(|&c| c > 800), "{seen:?}");
+    }
+
+    #[test]
+    fn imitation_leaves_out_the_top_entries_below_the_satisfactory_return() {
+        let mut b = TrajectoryBuffer::new();
+        // 335 entries as on Key-Door-Treasure: one trajectory reaches 8, many others 3.
+        for x in 0..334 {
+            b.update(&episode(-1, &[(x, if x % 2 == 0 { 3.0 } else { 1.0 })]));
+        }
+        b.update(&episode(-1, &[(1000, 3.0), (1001, 5.0)]));
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let draws = |config: &BufferConfig, rng: &mut ChaCha8Rng| {
+            let mut seen: HashMap<i32, u64> = HashMap::new();
+            for _ in 0..300 {
+                let demo = sample_demo(&b, config, rng).unwrap();
+                assert_eq!(demo.mode, DemoMode::Imitate);
+                *seen.entry(demo.target().values()[0]).or_default() += 1;
+            }
+            seen
+        };
+        let threshold = BufferConfig {
+            satisfactory_return: 8.0,
+            ..BufferConfig::default()
+        };
+        assert_eq!(
+            draws(&threshold, &mut rng).keys().collect::<Vec<_>>(),
+            vec![&1001]
+        );
+        // The steps schedule has no satisfactory return: the top 1% (3 entries) as they are.
+        let steps = BufferConfig {
+            switch: SwitchRule::Steps,
+            total_steps: 1,
+            ..BufferConfig::default()
+        };
+        assert_eq!(draws(&steps, &mut rng).len(), 3);
     }
 
     #[test]

@@ -86,7 +86,7 @@ pub fn run_learner(
         entropy_coef: config.ppo.entropy_coef,
         max_grad_norm: config.ppo.max_grad_norm,
     };
-    let (trainer, state) = match resume {
+    let (mut trainer, state) = match resume {
         Some(path) => {
             let state = checkpoint::load(path)?;
             let trainer = Trainer::from_checkpoint(&state.trainer)
@@ -124,6 +124,7 @@ pub fn run_learner(
         }
     };
 
+    trainer.set_shards(config.ppo.gradient_shards);
     let endpoint = Endpoint::join(run, "learner").map_err(|e| e.to_string())?;
     let rollouts = endpoint.rollout_receiver().map_err(|e| e.to_string())?;
     let mut learner = Learner {
@@ -171,7 +172,8 @@ pub fn run_learner(
             if learner.config.run.sync {
                 rounds.entry(rollout.round).or_default().push(rollout);
             } else {
-                for segment in rollout.segments.into_iter().filter(|s| !s.is_empty()) {
+                // Empty segments count too: the actors' staleness bound counts env rounds.
+                for segment in rollout.segments {
                     queue.push_back(Queued {
                         version: rollout.weight_version,
                         segment,
@@ -197,7 +199,6 @@ pub fn run_learner(
                         let version = r.weight_version;
                         r.segments
                             .into_iter()
-                            .filter(|s| !s.is_empty())
                             .map(move |segment| Queued { version, segment })
                     })
                     .collect();
@@ -316,8 +317,10 @@ impl Learner<'_> {
 
     /// One update: GAE per segment, then `epochs` passes over shuffled minibatches of
     /// segments, each step minimising L_PPO + β·L_SL; then the new weights go out.
-    fn update(&mut self, batch: Vec<Queued>) -> Result<(), String> {
+    fn update(&mut self, mut batch: Vec<Queued>) -> Result<(), String> {
         let update_started = Instant::now();
+        // An env whose whole round came after its demo was complete has nothing for PPO.
+        batch.retain(|q| !q.segment.is_empty());
         let ppo = self.config.ppo.clone();
         let version = self.state.updates;
         let lag = batch
@@ -335,7 +338,7 @@ impl Learner<'_> {
             &[stream::LEARNER, version],
         ));
         let mut order: Vec<usize> = (0..prepared.len()).collect();
-        let per_minibatch = prepared.len().div_ceil(ppo.minibatches);
+        let per_minibatch = prepared.len().div_ceil(ppo.minibatches).max(1);
         let mut sum = TrainStats::default();
         let (mut steps_taken, mut sl_steps) = (0usize, 0usize);
         for _ in 0..ppo.epochs {

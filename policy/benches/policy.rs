@@ -77,23 +77,39 @@ fn training(cr: &mut Criterion) {
         old_values: vec![0.0; n],
     };
     let sl = batch(&c, 32, 8, &mut rng);
-    // The learner's minibatch on Key-Door-Treasure (F = 3): 1024 env steps split into 4
-    // minibatches of 8 sequences × 32, plus the SL batch.
+    // The learner's minibatches on Key-Door-Treasure (F = 3): B sequences × T steps of PPO
+    // plus the SL batch (32 windows × 8), for the shapes the config can give, on 1 or 2
+    // gradient shards.
     let kdt = PolicyConfig::categorical(3, 5);
     let mut learner = Trainer::new(&kdt, 1, PpoHyper::default());
-    let ppo_small = batch(&kdt, 8, 32, &mut rng);
     let sl_small = batch(&kdt, 32, 8, &mut rng);
-    let targets_small = PpoTargets {
-        old_log_probs: vec![-(5f32.ln()); 8 * 32],
-        advantages: uniform(&mut rng, 8 * 32),
-        returns: uniform(&mut rng, 8 * 32),
-        old_values: vec![0.0; 8 * 32],
-    };
     let mut group = cr.benchmark_group("train_step");
-    group.sample_size(20);
-    group.bench_function("ppo 8x32 + sl 32x8 (learner minibatch)", |b| {
-        b.iter(|| black_box(learner.step(Some((&ppo_small, &targets_small)), Some(&sl_small), 1.0)))
-    });
+    group.sample_size(10);
+    for (b, t, shards) in [
+        (8usize, 32usize, 1usize),
+        (8, 32, 2),
+        (32, 32, 1),
+        (32, 32, 2),
+    ] {
+        learner.set_shards(shards);
+        let ppo_kdt = batch(&kdt, b, t, &mut rng);
+        let targets_kdt = PpoTargets {
+            old_log_probs: vec![-(5f32.ln()); b * t],
+            advantages: uniform(&mut rng, b * t),
+            returns: uniform(&mut rng, b * t),
+            old_values: vec![0.0; b * t],
+        };
+        group.throughput(Throughput::Elements((b * t) as u64));
+        group.bench_function(
+            format!("kdt ppo {b}x{t} + sl 32x8, {shards} shards"),
+            |bench| {
+                bench.iter(|| {
+                    black_box(learner.step(Some((&ppo_kdt, &targets_kdt)), Some(&sl_small), 1.0))
+                })
+            },
+        );
+    }
+    group.throughput(Throughput::Elements(1));
     group.bench_function("ppo 32x32 + sl 32x8", |b| {
         b.iter(|| black_box(trainer.step(Some((&ppo, &targets)), Some(&sl), 1.0)))
     });

@@ -130,3 +130,48 @@ impl PpoTargets {
         }
     }
 }
+
+impl SequenceBatch {
+    /// Sequences `range` of this batch, as a batch of their own.
+    pub(crate) fn sequences(&self, range: std::ops::Range<usize>) -> SequenceBatch {
+        let (t, n) = (self.t, range.len());
+        let per_step = |v: usize| v / (self.b * t);
+        let rows = |len: usize| {
+            let width = per_step(len) * t;
+            range.start * width..range.end * width
+        };
+        let hidden = self.h0.len() / self.b;
+        SequenceBatch {
+            b: n,
+            t,
+            demo_features: self.demo_features[rows(self.demo_features.len())].to_vec(),
+            features: self.features[rows(self.features.len())].to_vec(),
+            reset: self.reset[range.start * t..range.end * t].to_vec(),
+            h0: self.h0[range.start * hidden..range.end * hidden].to_vec(),
+            actions: self.actions[range.start * t..range.end * t].to_vec(),
+            mask: self.mask[range.start * t..range.end * t].to_vec(),
+        }
+    }
+}
+
+impl PpoTargets {
+    /// The targets of sequences `range` (of `t` steps each).
+    pub(crate) fn sequences(&self, range: std::ops::Range<usize>, t: usize) -> PpoTargets {
+        let rows = |v: &[f32]| v[range.start * t..range.end * t].to_vec();
+        PpoTargets {
+            old_log_probs: rows(&self.old_log_probs),
+            advantages: rows(&self.advantages),
+            returns: rows(&self.returns),
+            old_values: rows(&self.old_values),
+        }
+    }
+}
+
+/// Splits `b` sequences into at most `shards` contiguous, nearly equal ranges (none empty).
+pub(crate) fn shard_ranges(b: usize, shards: usize) -> Vec<std::ops::Range<usize>> {
+    let shards = shards.clamp(1, b.max(1));
+    (0..shards)
+        .map(|i| (i * b / shards)..((i + 1) * b / shards))
+        .filter(|r| !r.is_empty())
+        .collect()
+}

@@ -8,6 +8,7 @@ use crate::{
     PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, TrainStats,
     adam::Adam,
     backend,
+    batch::shard_ranges,
     loss::{self, PpoInputs},
     network::{self, DemoEncoding, Net},
     weights::{self, CHECKPOINT_MAGIC, Reader, Writer},
@@ -22,6 +23,8 @@ pub struct Trainer {
     /// Parameters between steps, without autodiff: each step makes fresh leaves from them.
     net: Net,
     adam: Adam,
+    /// Gradient shards per step, see [`Trainer::set_shards`].
+    shards: usize,
 }
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
@@ -204,6 +207,133 @@ fn target(v: &[f32], p: &Prepared) -> Vec<f32> {
         .collect()
 }
 
+/// The real-step counts of the whole minibatch: every shard's means divide by these, so the
+/// shards' losses and gradients add up to the whole batch's.
+#[derive(Clone, Copy)]
+struct Counts {
+    ppo: f32,
+    sl: f32,
+}
+
+/// One shard's sequences: PPO (with advantages already normalised over the whole minibatch)
+/// and SL.
+struct Shard {
+    ppo: Option<(SequenceBatch, PpoTargets)>,
+    sl: Option<SequenceBatch>,
+}
+
+/// A shard's gradients and its shares of the step's statistics.
+struct ShardOutput {
+    grads: Vec<Tensor<2>>,
+    policy_loss: f32,
+    value_loss: f32,
+    entropy: f32,
+    sl_loss: f32,
+    sl_accuracy: f32,
+    /// Σ ½(log π − log π_old)² over the shard's real PPO steps.
+    kl_sum: f32,
+    /// Real PPO steps whose ratio left [1 − ε, 1 + ε].
+    clipped: f32,
+}
+
+/// L_PPO (Eq. 2) + β·L_SL (Eq. 3) on one shard, and its gradients with respect to `net`.
+fn shard_step(
+    net: &Net,
+    c: &PolicyConfig,
+    h: &PpoHyper,
+    device: &Device,
+    shard: &Shard,
+    counts: Counts,
+    beta: f32,
+) -> ShardOutput {
+    let leaves = net.to_autodiff_leaves();
+    let mut total: Option<Tensor<1>> = None;
+    let mut reported: Vec<Tensor<1>> = Vec::new();
+    let mut ppo_host = None;
+    if let Some((batch, targets)) = &shard.ppo {
+        let mut p = prepare(&leaves, c, batch, device);
+        p.count = counts.ppo;
+        let out = forward(&leaves, c, &p);
+        let log_pa = loss::action_log_probs(out.log_probs.clone(), p.actions.clone());
+        let old_log_probs = target(&targets.old_log_probs, &p);
+        let inputs = PpoInputs {
+            old_log_probs: tensor1(old_log_probs.clone(), device),
+            advantages: tensor1(target(&targets.advantages, &p), device),
+            returns: tensor1(target(&targets.returns, &p), device),
+            old_values: tensor1(target(&targets.old_values, &p), device),
+            mask: p.mask.clone(),
+            count: p.count,
+        };
+        let terms = loss::ppo_loss(log_pa.clone(), out.log_probs, out.values, &inputs, h.clip);
+        let l = terms.policy.clone() + terms.value.clone().mul_scalar(h.value_coef)
+            - terms.entropy.clone().mul_scalar(h.entropy_coef);
+        total = Some(l);
+        reported.extend([terms.policy, terms.value, terms.entropy]);
+        ppo_host = Some((log_pa.detach(), old_log_probs, p.mask_host));
+    }
+    let mut sl_host = None;
+    if let Some(batch) = &shard.sl {
+        let mut p = prepare(&leaves, c, batch, device);
+        p.count = counts.sl;
+        let out = forward(&leaves, c, &p);
+        let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
+        let l = loss::sl_loss(log_pa, &p.mask, p.count);
+        total = Some(match total {
+            Some(t) => t + l.clone().mul_scalar(beta),
+            None => l.clone().mul_scalar(beta),
+        });
+        reported.push(l);
+        sl_host = Some((out.raw.detach(), p));
+    }
+    let total = total.expect("a shard has a batch");
+
+    // Read the reported terms before backward consumes the graph.
+    let values = network::to_vec(Tensor::cat(
+        reported.into_iter().map(|t| t.detach()).collect(),
+        0,
+    ));
+    let mut values = values.into_iter();
+    let mut out = ShardOutput {
+        grads: Vec::new(),
+        policy_loss: 0.0,
+        value_loss: 0.0,
+        entropy: 0.0,
+        sl_loss: 0.0,
+        sl_accuracy: 0.0,
+        kl_sum: 0.0,
+        clipped: 0.0,
+    };
+    if let Some((log_pa, old, mask)) = ppo_host {
+        out.policy_loss = values.next().unwrap_or_default();
+        out.value_loss = values.next().unwrap_or_default();
+        out.entropy = values.next().unwrap_or_default();
+        for ((lp, o), m) in network::to_vec(log_pa).iter().zip(&old).zip(&mask) {
+            if *m != 0.0 {
+                let d = lp - o;
+                out.kl_sum += 0.5 * d * d;
+                if (d.exp() - 1.0).abs() > h.clip {
+                    out.clipped += 1.0;
+                }
+            }
+        }
+    }
+    if let Some((raw, p)) = sl_host {
+        out.sl_loss = values.next().unwrap_or_default();
+        out.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c.n_actions());
+    }
+
+    let grads = total.backward();
+    out.grads = leaves
+        .tensors()
+        .iter()
+        .map(|p| {
+            p.grad(&grads)
+                .unwrap_or_else(|| p.clone().inner().zeros_like())
+        })
+        .collect();
+    out
+}
+
 impl Trainer {
     /// A freshly initialised trainer; its weights equal `Inference::new(config, seed)`'s.
     ///
@@ -223,6 +353,7 @@ impl Trainer {
             device,
             net,
             adam,
+            shards: 1,
         }
     }
 
@@ -246,6 +377,13 @@ impl Trainer {
         self.adam.steps
     }
 
+    /// Splits every minibatch into `shards` parts by sequence, each part's loss and
+    /// gradients computed on a thread of its own and the gradients summed in shard order.
+    /// Results depend on the shard count (the order of float sums), never on the machine.
+    pub fn set_shards(&mut self, shards: usize) {
+        self.shards = shards.max(1);
+    }
+
     /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
     /// `sl` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
     /// and entropy bonus, global gradient-norm clipping and an Adam step. Masked steps
@@ -265,99 +403,90 @@ impl Trainer {
             return TrainStats::default();
         }
         let c = self.config;
-        let h = self.hyper;
-        let leaves = self.net.to_autodiff_leaves();
-        let mut stats = TrainStats::default();
-        let mut total: Option<Tensor<1>> = None;
-        let mut reported: Vec<Tensor<1>> = Vec::new();
-
-        let mut ppo_host = None;
-        if let Some((batch, targets)) = ppo {
-            let p = prepare(&leaves, &c, batch, &self.autodiff);
-            targets.check(p.b * p.t);
-            let out = forward(&leaves, &c, &p);
-            let log_pa = loss::action_log_probs(out.log_probs.clone(), p.actions.clone());
-            let old_log_probs = target(&targets.old_log_probs, &p);
-            let inputs = PpoInputs {
-                old_log_probs: tensor1(old_log_probs.clone(), &self.autodiff),
-                advantages: tensor1(
-                    normalise_advantages(&target(&targets.advantages, &p), &p.mask_host),
-                    &self.autodiff,
-                ),
-                returns: tensor1(target(&targets.returns, &p), &self.autodiff),
-                old_values: tensor1(target(&targets.old_values, &p), &self.autodiff),
-                mask: p.mask.clone(),
-                count: p.count,
+        let count = |b: &SequenceBatch| b.mask.iter().sum::<f32>().max(1.0);
+        let ppo = ppo.map(|(batch, targets)| {
+            batch.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+            targets.check(batch.b * batch.t);
+            let padded_zero: Vec<f32> = targets
+                .advantages
+                .iter()
+                .zip(&batch.mask)
+                .map(|(&a, &m)| if m == 0.0 { 0.0 } else { a })
+                .collect();
+            let targets = PpoTargets {
+                advantages: normalise_advantages(&padded_zero, &batch.mask),
+                ..targets.clone()
             };
-            let terms = loss::ppo_loss(log_pa.clone(), out.log_probs, out.values, &inputs, h.clip);
-            let l = terms.policy.clone() + terms.value.clone().mul_scalar(h.value_coef)
-                - terms.entropy.clone().mul_scalar(h.entropy_coef);
-            total = Some(l);
-            reported.extend([terms.policy, terms.value, terms.entropy]);
-            ppo_host = Some((log_pa.detach(), old_log_probs, p.mask_host.clone(), p.count));
-        }
-        let mut sl_host = None;
-        if let Some(batch) = sl {
-            let p = prepare(&leaves, &c, batch, &self.autodiff);
-            let out = forward(&leaves, &c, &p);
-            let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
-            let l = loss::sl_loss(log_pa, &p.mask, p.count);
-            total = Some(match total {
-                Some(t) => t + l.clone().mul_scalar(beta),
-                None => l.clone().mul_scalar(beta),
-            });
-            reported.push(l);
-            sl_host = Some((out.raw.detach(), p));
-        }
-        let total = total.expect("a batch was given");
-
-        // Read the reported terms before backward consumes the graph.
-        let values = network::to_vec(Tensor::cat(
-            reported.into_iter().map(|t| t.detach()).collect(),
-            0,
-        ));
-        let mut values = values.into_iter();
-        if let Some((log_pa, old, mask, count)) = ppo_host {
-            stats.policy_loss = values.next().unwrap_or_default();
-            stats.value_loss = values.next().unwrap_or_default();
-            stats.entropy = values.next().unwrap_or_default();
-            let log_pa = network::to_vec(log_pa);
-            let (mut kl, mut clipped) = (0.0f32, 0.0f32);
-            for ((lp, o), m) in log_pa.iter().zip(&old).zip(&mask) {
-                if *m != 0.0 {
-                    let d = lp - o;
-                    kl += 0.5 * d * d;
-                    if (d.exp() - 1.0).abs() > h.clip {
-                        clipped += 1.0;
-                    }
-                }
-            }
-            stats.approx_kl = kl / count;
-            stats.clip_fraction = clipped / count;
-        }
-        if let Some((raw, p)) = sl_host {
-            stats.sl_loss = values.next().unwrap_or_default();
-            stats.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c.n_actions());
-        }
-
-        let grads = total.backward();
-        let params = leaves.tensors();
-        let grads: Vec<Tensor<2>> = params
-            .iter()
-            .map(|p| {
-                p.grad(&grads)
-                    .unwrap_or_else(|| p.clone().inner().zeros_like())
+            (batch, targets)
+        });
+        let counts = Counts {
+            ppo: ppo.as_ref().map_or(1.0, |(b, _)| count(b)),
+            sl: sl.map_or(1.0, count),
+        };
+        let ppo_ranges = ppo
+            .as_ref()
+            .map_or(Vec::new(), |(b, _)| shard_ranges(b.b, self.shards));
+        let sl_ranges = sl.map_or(Vec::new(), |b| shard_ranges(b.b, self.shards));
+        let shards: Vec<Shard> = (0..ppo_ranges.len().max(sl_ranges.len()))
+            .map(|i| Shard {
+                ppo: ppo
+                    .as_ref()
+                    .zip(ppo_ranges.get(i))
+                    .map(|((b, t), r)| (b.sequences(r.clone()), t.sequences(r.clone(), b.t))),
+                sl: sl
+                    .zip(sl_ranges.get(i))
+                    .map(|(b, r)| b.sequences(r.clone())),
             })
             .collect();
+
+        let (net, hyper, device) = (&self.net, &self.hyper, &self.autodiff);
+        let outputs: Vec<ShardOutput> = std::thread::scope(|scope| {
+            let mut shards = shards.into_iter();
+            let first = shards.next().expect("a batch was given");
+            let others: Vec<_> = shards
+                .map(|shard| {
+                    let net = net.clone();
+                    scope.spawn(move || shard_step(&net, &c, hyper, device, &shard, counts, beta))
+                })
+                .collect();
+            let mut outputs = vec![shard_step(net, &c, hyper, device, &first, counts, beta)];
+            outputs.extend(
+                others
+                    .into_iter()
+                    .map(|h| h.join().expect("a gradient shard panicked")),
+            );
+            outputs
+        });
+
+        let mut stats = TrainStats::default();
+        let mut grads: Option<Vec<Tensor<2>>> = None;
+        let (mut kl, mut clipped) = (0.0f32, 0.0f32);
+        for out in outputs {
+            stats.policy_loss += out.policy_loss;
+            stats.value_loss += out.value_loss;
+            stats.entropy += out.entropy;
+            stats.sl_loss += out.sl_loss;
+            stats.sl_accuracy += out.sl_accuracy;
+            kl += out.kl_sum;
+            clipped += out.clipped;
+            grads = Some(match grads {
+                None => out.grads,
+                Some(sum) => sum.into_iter().zip(out.grads).map(|(a, b)| a + b).collect(),
+            });
+        }
+        stats.approx_kl = kl / counts.ppo;
+        stats.clip_fraction = clipped / counts.ppo;
+        let grads = grads.expect("at least one shard");
         let norm = Adam::global_norm(&grads);
         stats.grad_norm = norm;
-        let scale = if norm.is_finite() && norm > h.max_grad_norm {
-            h.max_grad_norm / norm
+        let scale = if norm.is_finite() && norm > hyper.max_grad_norm {
+            hyper.max_grad_norm / norm
         } else {
             1.0
         };
         let params = self.net.tensors();
-        self.net = Net::from_tensors(self.adam.step(params, grads, h.lr, scale));
+        let lr = hyper.lr;
+        self.net = Net::from_tensors(self.adam.step(params, grads, lr, scale));
         stats
     }
 
@@ -450,6 +579,7 @@ impl Trainer {
             device,
             net,
             adam,
+            shards: 1,
         })
     }
 }

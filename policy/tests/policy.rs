@@ -1,8 +1,8 @@
 //! Behaviour of the policy crate through its public API.
 
 use policy::{
-    Inference, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer,
-    WEIGHTS_FORMAT_VERSION,
+    Inference, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, StepOutput,
+    TrainStats, Trainer, WEIGHTS_FORMAT_VERSION,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -349,6 +349,7 @@ fn checkpoint_resumes_training_identically() {
 fn training_digest() -> u64 {
     let c = config();
     let mut t = Trainer::new(&c, 17, PpoHyper::default());
+    t.set_shards(2);
     let batch = random_batch(&c, 32, 16, 4);
     let sl = random_batch(&c, 32, 8, 5);
     for i in 0..3 {
@@ -357,6 +358,54 @@ fn training_digest() -> u64 {
     t.weights().iter().fold(0xcbf29ce484222325u64, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x100000001b3)
     })
+}
+
+#[test]
+fn gradient_shards_split_the_step_without_changing_it() {
+    let c = config();
+    // Uneven shards (7 PPO and 5 SL sequences over 3), padding in one of them.
+    let ppo = random_batch(&c, 7, 6, 21);
+    let targets = random_targets(42, 22);
+    let sl = random_batch(&c, 5, 4, 23);
+    let trained = |shards: usize| {
+        let mut t = Trainer::new(&c, 5, PpoHyper::default());
+        t.set_shards(shards);
+        let stats: Vec<TrainStats> = (0..2)
+            .map(|_| t.step(Some((&ppo, &targets)), Some(&sl), 2.0))
+            .collect();
+        (t.evaluate(&ppo), stats)
+    };
+    let ((logits1, values1), stats1) = trained(1);
+    let ((logits3, values3), stats3) = trained(3);
+    assert_close(&logits1, &logits3, 1e-5, "logits after sharded steps");
+    assert_close(&values1, &values3, 1e-5, "values after sharded steps");
+    for (a, b) in stats1.iter().zip(&stats3) {
+        let pairs = [
+            (a.policy_loss, b.policy_loss, "policy loss"),
+            (a.value_loss, b.value_loss, "value loss"),
+            (a.entropy, b.entropy, "entropy"),
+            (a.sl_loss, b.sl_loss, "sl loss"),
+            (a.sl_accuracy, b.sl_accuracy, "sl accuracy"),
+            (a.approx_kl, b.approx_kl, "approx kl"),
+            (a.clip_fraction, b.clip_fraction, "clip fraction"),
+            (a.grad_norm, b.grad_norm, "grad norm"),
+        ];
+        for (x, y, what) in pairs {
+            assert!(
+                (x - y).abs() <= 1e-5 * x.abs().max(1.0),
+                "{what}: {x} vs {y}"
+            );
+        }
+    }
+    // The step learnt something, so the comparison is not between untouched weights.
+    let (fresh, _) = Trainer::new(&c, 5, PpoHyper::default()).evaluate(&ppo);
+    assert!(
+        fresh
+            .iter()
+            .zip(&logits1)
+            .any(|(a, b)| (a - b).abs() > 1e-4),
+        "training changed nothing"
+    );
 }
 
 #[test]

@@ -139,6 +139,9 @@ pub struct PpoConfig {
     pub batch_segments: usize,
     /// Updates between two checkpoints.
     pub checkpoint_every: u64,
+    /// Gradient shards per training step, each on a thread of its own. Part of the run's
+    /// definition: the float sums (and so the run) depend on it, not on the machine.
+    pub gradient_shards: usize,
 }
 
 impl Default for PpoConfig {
@@ -155,6 +158,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             batch_segments: 32,
             checkpoint_every: 50,
+            gradient_shards: 2,
         }
     }
 }
@@ -251,6 +255,7 @@ impl ExperimentConfig {
             ("ppo.epochs", self.ppo.epochs),
             ("ppo.minibatches", self.ppo.minibatches),
             ("ppo.batch_segments", self.ppo.batch_segments),
+            ("ppo.gradient_shards", self.ppo.gradient_shards),
         ];
         for (key, value) in positive {
             if value == 0 {

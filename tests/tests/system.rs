@@ -7,12 +7,13 @@ use std::fs;
 use std::path::Path;
 
 /// Small settings so a run of a few ten thousand steps makes several updates even in a
-/// debug build.
+/// debug build. An update takes two rounds of both actors (16 segments of 8 per round), so
+/// the actors' staleness bound is met by weights they already hold every other round.
 const SMALL: [&str; 8] = [
     "--set",
     "actors.envs=4",
     "--set",
-    "ppo.batch_segments=8",
+    "ppo.batch_segments=16",
     "--set",
     "ppo.minibatches=2",
     "--set",

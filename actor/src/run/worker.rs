@@ -220,7 +220,9 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
             Some(round)
         } else {
             staleness_bound(config, round)
-        };
+        }
+        // Weights already loaded may be new enough: no new version will come for them.
+        .filter(|&v| v > version);
         let timeout = if wanted.is_some() {
             IPC_TIMEOUT * 10
         } else {
