@@ -134,22 +134,20 @@ impl PpoTargets {
 impl SequenceBatch {
     /// Sequences `range` of this batch, as a batch of their own.
     pub(crate) fn sequences(&self, range: std::ops::Range<usize>) -> SequenceBatch {
-        let (t, n) = (self.t, range.len());
-        let per_step = |v: usize| v / (self.b * t);
-        let rows = |len: usize| {
-            let width = per_step(len) * t;
-            range.start * width..range.end * width
-        };
-        let hidden = self.h0.len() / self.b;
+        let t = self.t;
+        // A field holding `width` values per sequence, cut to the range.
+        let cut = |v: &[f32], width: usize| v[range.start * width..range.end * width].to_vec();
+        let steps = range.start * t..range.end * t;
+        let per_sequence = |len: usize| len / self.b;
         SequenceBatch {
-            b: n,
+            b: range.len(),
             t,
-            demo_features: self.demo_features[rows(self.demo_features.len())].to_vec(),
-            features: self.features[rows(self.features.len())].to_vec(),
-            reset: self.reset[range.start * t..range.end * t].to_vec(),
-            h0: self.h0[range.start * hidden..range.end * hidden].to_vec(),
-            actions: self.actions[range.start * t..range.end * t].to_vec(),
-            mask: self.mask[range.start * t..range.end * t].to_vec(),
+            demo_features: cut(&self.demo_features, per_sequence(self.demo_features.len())),
+            features: cut(&self.features, per_sequence(self.features.len())),
+            reset: self.reset[steps.clone()].to_vec(),
+            h0: cut(&self.h0, per_sequence(self.h0.len())),
+            actions: self.actions[steps].to_vec(),
+            mask: cut(&self.mask, t),
         }
     }
 }

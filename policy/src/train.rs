@@ -485,8 +485,7 @@ impl Trainer {
             1.0
         };
         let params = self.net.tensors();
-        let lr = hyper.lr;
-        self.net = Net::from_tensors(self.adam.step(params, grads, lr, scale));
+        self.net = Net::from_tensors(self.adam.step(params, grads, hyper.lr, scale));
         stats
     }
 

@@ -7,7 +7,7 @@ use std::fs;
 use std::path::Path;
 
 /// Small settings so a run of a few ten thousand steps makes several updates even in a
-/// debug build. An update takes two rounds of both actors (16 segments of 8 per round), so
+/// debug build. An update takes two rounds of both actors (16 segments, 8 per round), so
 /// the actors' staleness bound is met by weights they already hold every other round.
 const SMALL: [&str; 8] = [
     "--set",
