@@ -350,19 +350,34 @@ fn invalid_actions_are_refused_and_change_nothing() {
 }
 
 #[test]
-fn features_scale_the_embedding_to_unit_range() {
+fn features_scale_the_embedding_and_mark_the_cell() {
+    // KDT: 17 × 13 cells, so (x, y, Σr) scaled, then 17 + 13 one-hot rows.
     let env = kdt(0);
-    let mut out = [0.0; 3];
+    assert_eq!(env.feature_dim(), 3 + 17 + 13);
+    let mut out = vec![0.0; 33];
     env.features(&e(&[16, 6, 5]), &mut out);
-    assert_eq!(out, [1.0, 0.5, 0.5]);
+    assert_eq!(out[..3], [1.0, 0.5, 0.5]);
+    let hot: Vec<usize> = (3..33).filter(|&i| out[i] != 0.0).collect();
+    assert_eq!(hot, [3 + 16, 3 + 17 + 6]);
+    assert!(hot.iter().all(|&i| out[i] == 1.0));
+    // Neighbouring cells share no one-hot row.
+    let mut next = vec![0.0; 33];
+    env.features(&e(&[15, 6, 5]), &mut next);
+    assert_eq!(next[3 + 15], 1.0);
+    assert_eq!(next[3 + 16], 0.0);
+    // Toy Montezuma: rooms of 11 × 11, the room's place first.
     let env = toy_mr(0);
-    let mut out = [0.0; 5];
-    assert_eq!(env.feature_dim(), 5);
+    let n = env.feature_dim();
+    assert_eq!(n, 5 + 11 + 11);
+    let mut out = vec![0.0; n];
     // Room 15 (the goal) is at level place (1, 4): X from 1..=9, Y from 1..=4.
     env.features(&e(&[15, 5, 10, 11_600]), &mut out);
-    assert_eq!(out, [0.0, 1.0, 0.5, 1.0, 1.0]);
+    assert_eq!(out[..5], [0.0, 1.0, 0.5, 1.0, 1.0]);
+    assert_eq!(out[5 + 5], 1.0);
+    assert_eq!(out[5 + 11 + 10], 1.0);
+    assert_eq!(out.iter().sum::<f32>(), 0.0 + 1.0 + 0.5 + 1.0 + 1.0 + 2.0);
     env.features(&e(&[99, 5, 10, 0]), &mut out);
-    assert_eq!(out, [0.0; 5], "an embedding of no cell");
+    assert_eq!(out, vec![0.0; n], "an embedding of no cell");
 }
 
 #[test]

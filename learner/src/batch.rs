@@ -20,6 +20,9 @@ pub struct Prepared<'a> {
     pub segment: &'a RolloutSegment,
     pub advantages: Vec<f32>,
     pub returns: Vec<f32>,
+    /// log π_prox(a_t | …): the learner's policy when the update began ([`set_proximal`]);
+    /// until then the behaviour policy's.
+    pub proximal_log_probs: Vec<f32>,
 }
 
 /// Eq. 2's targets of one segment.
@@ -36,7 +39,33 @@ pub fn prepare(segment: &RolloutSegment, gamma: f32, lambda: f32) -> Prepared<'_
         segment,
         advantages,
         returns,
+        proximal_log_probs: segment.log_probs.clone(),
     }
+}
+
+/// Decoupled PPO (Hilton et al. 2021, "Batch size-invariance for policy optimization"): the
+/// clipped ratio is taken against π_prox, the learner's policy at the update's start, and each
+/// step's surrogate is weighted by π_prox/π_behav (truncated at `cap` in [`ppo_batch`]), so
+/// segments an older policy collected neither get clipped away wholesale nor push the policy
+/// further than ε from where it is. `logits` are the learner's, batch-major over a
+/// [`ppo_batch`] of all `prepared` with `t` steps per sequence. Returns the mean
+/// ½(log π_prox − log π_behav)² over the steps: how far the actors' policy was behind.
+pub fn set_proximal(prepared: &mut [Prepared], logits: &[f32], t: usize, n_actions: usize) -> f64 {
+    let (mut kl, mut steps) = (0.0f64, 0usize);
+    for (i, p) in prepared.iter_mut().enumerate() {
+        for (step, &action) in p.segment.actions.iter().enumerate() {
+            let at = (i * t + step) * n_actions;
+            let row = &logits[at..at + n_actions];
+            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let log_z = max + row.iter().map(|l| (l - max).exp()).sum::<f32>().ln();
+            let log_prox = row[action as usize] - log_z;
+            let d = f64::from(log_prox - p.segment.log_probs[step]);
+            kl += 0.5 * d * d;
+            steps += 1;
+            p.proximal_log_probs[step] = log_prox;
+        }
+    }
+    kl / steps.max(1) as f64
 }
 
 /// Checks a segment's sizes against the layout, so a malformed rollout is rejected before
@@ -51,6 +80,7 @@ pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> 
         s.values.len(),
         s.rewards.len(),
         s.dones.len(),
+        s.embeddings.len(),
     ];
     if lengths.iter().any(|&l| l != n) || s.features.len() != n * layout.feature_dim {
         return Err("per-step fields of different lengths".into());
@@ -80,8 +110,14 @@ pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> 
     Ok(())
 }
 
-/// B segments padded to the longest, batch-major, with PPO targets.
-pub fn ppo_batch(prepared: &[&Prepared], layout: &Layout) -> (SequenceBatch, PpoTargets) {
+/// B segments padded to the longest, batch-major, with PPO targets: the ratio's centre is
+/// π_prox and each step is weighted by min(`weight_cap`, π_prox/π_behav) (decoupled PPO, see
+/// [`set_proximal`]; 1 on-policy).
+pub fn ppo_batch(
+    prepared: &[&Prepared],
+    layout: &Layout,
+    weight_cap: f32,
+) -> (SequenceBatch, PpoTargets) {
     let b = prepared.len();
     let t = prepared
         .iter()
@@ -96,6 +132,7 @@ pub fn ppo_batch(prepared: &[&Prepared], layout: &Layout) -> (SequenceBatch, Ppo
         advantages: vec![0.0; b * t],
         returns: vec![0.0; b * t],
         old_values: vec![0.0; b * t],
+        behaviour_weights: vec![0.0; b * t],
     };
     for (i, p) in prepared.iter().enumerate() {
         let s = p.segment;
@@ -109,7 +146,9 @@ pub fn ppo_batch(prepared: &[&Prepared], layout: &Layout) -> (SequenceBatch, Ppo
             batch.reset[at] = s.reset[step];
             batch.actions[at] = s.actions[step];
             batch.mask[at] = 1.0;
-            targets.old_log_probs[at] = s.log_probs[step];
+            let proximal = p.proximal_log_probs[step];
+            targets.old_log_probs[at] = proximal;
+            targets.behaviour_weights[at] = (proximal - s.log_probs[step]).exp().min(weight_cap);
             targets.advantages[at] = p.advantages[step];
             targets.returns[at] = p.returns[step];
             targets.old_values[at] = s.values[step];
@@ -188,6 +227,9 @@ mod tests {
             h0: vec![0.5; 4],
             chunks: vec![vec![1.0; 33], vec![2.0; 33]],
             features: (0..n * 3).map(|v| v as f32).collect(),
+            embeddings: (0..n as i32)
+                .map(|t| Embedding::new(&[t, 0, 0]).unwrap())
+                .collect(),
             chunk: (0..n).map(|t| (t >= 1) as u16).collect(),
             reset: (0..n).map(|t| t == 1).collect(),
             actions: (0..n as u32).collect(),
@@ -204,7 +246,7 @@ mod tests {
         let (a, b) = (segment(3), segment(1));
         check_segment(&a, &LAYOUT).unwrap();
         let (pa, pb) = (prepare(&a, 0.99, 0.95), prepare(&b, 0.99, 0.95));
-        let (batch, targets) = ppo_batch(&[&pa, &pb], &LAYOUT);
+        let (batch, targets) = ppo_batch(&[&pa, &pb], &LAYOUT, 1.0);
         assert_eq!((batch.b, batch.t), (2, 3));
         assert_eq!(batch.mask, vec![1.0, 1.0, 1.0, 1.0, 0.0, 0.0]);
         assert_eq!(batch.actions[..3], [0, 1, 2]);
@@ -215,6 +257,42 @@ mod tests {
         assert!(batch.reset[1] && !batch.reset[0]);
         assert_eq!(targets.old_log_probs[4], 0.0);
         assert!(targets.advantages[0] > targets.advantages[2]);
+        // Before `set_proximal` the behaviour policy is the proximal one: weights 1.
+        assert_eq!(targets.behaviour_weights[..4], [1.0; 4]);
+        assert_eq!(targets.old_log_probs[0], -1.0);
+    }
+
+    #[test]
+    fn the_proximal_policy_centres_the_ratio_and_weights_the_steps() {
+        let (a, b) = (segment(3), segment(1));
+        let mut prepared = vec![prepare(&a, 0.99, 0.95), prepare(&b, 0.99, 0.95)];
+        // The learner's logits for each (sequence, step) of a 2 × 3 batch, 3 actions.
+        let uniform = [0.0f32; 3];
+        let peaked = [0.0f32, 2.0f32.ln(), 0.0];
+        let mut logits = Vec::new();
+        for row in [uniform, peaked, uniform, peaked, uniform, uniform] {
+            logits.extend_from_slice(&row);
+        }
+        let kl = set_proximal(&mut prepared, &logits, 3, 3);
+        // Segment a took actions 0, 1, 2; segment b took action 0.
+        let third = (1.0f32 / 3.0).ln();
+        let half = 0.5f32.ln();
+        assert!((prepared[0].proximal_log_probs[0] - third).abs() < 1e-6);
+        assert!((prepared[0].proximal_log_probs[1] - half).abs() < 1e-6);
+        assert!((prepared[1].proximal_log_probs[0] - 0.25f32.ln()).abs() < 1e-6);
+        let expected: f64 = [third, half, third, 0.25f32.ln()]
+            .iter()
+            .map(|&lp| 0.5 * f64::from(lp + 1.0).powi(2))
+            .sum::<f64>()
+            / 4.0;
+        assert!((kl - expected).abs() < 1e-6, "{kl} vs {expected}");
+        let members: Vec<&Prepared> = prepared.iter().collect();
+        let (_, targets) = ppo_batch(&members, &LAYOUT, 1.2);
+        assert!((targets.old_log_probs[1] - half).abs() < 1e-6);
+        // π_prox/π_behav = (1/3)/e⁻¹ ≈ 0.906, and 0.5/e⁻¹ ≈ 1.36 truncated at 1.2.
+        assert!((targets.behaviour_weights[0] - (third + 1.0).exp()).abs() < 1e-5);
+        assert_eq!(targets.behaviour_weights[1], 1.2);
+        assert_eq!(targets.behaviour_weights[4], 0.0, "padding");
     }
 
     #[test]
@@ -240,15 +318,23 @@ mod tests {
             embeddings: vec![e(1, 11), e(1, 10), e(1, 9), e(1, 8), e(1, 7)],
             actions: vec![Action::Discrete(0), Action::Discrete(0)],
         };
-        let batch = sl_batch(&[window], env.as_ref(), &LAYOUT);
+        let n = env.feature_dim();
+        let layout = Layout {
+            feature_dim: n,
+            ..LAYOUT
+        };
+        let batch = sl_batch(&[window], env.as_ref(), &layout);
         assert_eq!((batch.b, batch.t), (1, 2));
         assert_eq!(batch.actions, vec![0, 0]);
         assert!(batch.reset[0] && !batch.reset[1]);
-        let mut f = [0.0; 3];
+        let mut f = vec![0.0; n];
         env.features(&e(1, 10), &mut f);
-        assert_eq!(batch.features[3..6], f);
+        assert_eq!(batch.features[n..2 * n], f);
         // Chunk rows past the window's embeddings are zero.
-        assert!(batch.demo_features[5 * 3..11 * 3].iter().all(|&v| v == 0.0));
-        assert_eq!(batch.demo_features[..33], batch.demo_features[33..66]);
+        assert!(batch.demo_features[5 * n..11 * n].iter().all(|&v| v == 0.0));
+        assert_eq!(
+            batch.demo_features[..11 * n],
+            batch.demo_features[11 * n..22 * n]
+        );
     }
 }

@@ -1,16 +1,18 @@
-//! Learner checkpoints: the trainer (model and optimiser), the counters and the β schedule.
+//! Learner checkpoints: the trainer (model and optimiser), the counters, the β schedule and
+//! the EXP variants' visit counts.
 //! Random draws of the learner derive from (run seed, update), so no RNG state is needed.
 //!
 //! File: a [`protocol::framed`] file under `DTSILLRN` whose body is the postcard of
 //! [`LearnerState`].
 
+use crate::count_bonus::VisitCounts;
 use crate::schedule::BetaSchedule;
 use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DTSILLRN";
-const FORMAT_VERSION: u32 = 1;
+const FORMAT_VERSION: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearnerState {
@@ -22,6 +24,8 @@ pub struct LearnerState {
     pub beta: BetaSchedule,
     /// Env steps trained on so far.
     pub steps_trained: u64,
+    /// N(e) of the count bonus (empty unless the algo has one).
+    pub visits: VisitCounts,
 }
 
 pub fn save(path: &Path, state: &LearnerState) -> Result<(), String> {
@@ -68,6 +72,7 @@ mod tests {
                 switched: true,
             },
             steps_trained: 1234,
+            visits: VisitCounts::default(),
         }
     }
 

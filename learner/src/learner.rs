@@ -119,6 +119,7 @@ pub fn run_learner(
                     switched: false,
                 },
                 steps_trained: 0,
+                visits: Default::default(),
             };
             (Trainer::new(&pc, seed, hyper), state)
         }
@@ -315,12 +316,21 @@ impl Learner<'_> {
         }
     }
 
-    /// One update: GAE per segment, then `epochs` passes over shuffled minibatches of
-    /// segments, each step minimising L_PPO + β·L_SL; then the new weights go out.
+    /// One update: GAE per segment, the learner's current log-probabilities as decoupled
+    /// PPO's proximal policy, then `epochs` passes over shuffled minibatches of segments, each
+    /// step minimising L_PPO + β·L_SL; then the new weights go out.
     fn update(&mut self, mut batch: Vec<Queued>) -> Result<(), String> {
         let update_started = Instant::now();
         // An env whose whole round came after its demo was complete has nothing for PPO.
         batch.retain(|q| !q.segment.is_empty());
+        let bonus_mean = self.config.run.algo.count_bonus().then(|| {
+            let total: f64 = batch
+                .iter_mut()
+                .map(|q| self.state.visits.add_bonus(&mut q.segment))
+                .sum();
+            let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
+            total / steps.max(1) as f64
+        });
         let ppo = self.config.ppo.clone();
         let version = self.state.updates;
         let lag = batch
@@ -329,10 +339,19 @@ impl Learner<'_> {
             .sum::<f64>()
             / batch.len().max(1) as f64;
         let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
-        let prepared: Vec<Prepared> = batch
+        let mut prepared: Vec<Prepared> = batch
             .iter()
             .map(|q| batch::prepare(&q.segment, ppo.gamma, ppo.lambda))
             .collect();
+        let behaviour_kl = if prepared.is_empty() {
+            0.0
+        } else {
+            let all: Vec<&Prepared> = prepared.iter().collect();
+            let (seqs, _) = batch::ppo_batch(&all, &self.layout, ppo.behaviour_weight_cap);
+            let (logits, _) = self.trainer.evaluate(&seqs);
+            let n_actions = self.trainer.config().n_actions();
+            batch::set_proximal(&mut prepared, &logits, seqs.t, n_actions)
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(
             self.config.run.seed,
             &[stream::LEARNER, version],
@@ -345,8 +364,16 @@ impl Learner<'_> {
             order.shuffle(&mut rng);
             for chunk in order.chunks(per_minibatch) {
                 let members: Vec<&Prepared> = chunk.iter().map(|&i| &prepared[i]).collect();
-                let (seqs, targets) = batch::ppo_batch(&members, &self.layout);
-                let sl = self.sl_batch(rng.random())?;
+                let (seqs, targets) =
+                    batch::ppo_batch(&members, &self.layout, ppo.behaviour_weight_cap);
+                // The draw's seed is taken either way, so the minibatch order does not
+                // depend on the algo.
+                let sl_seed = rng.random();
+                let sl = if self.config.run.algo.imitates() {
+                    self.sl_batch(sl_seed)?
+                } else {
+                    None
+                };
                 let stats =
                     self.trainer
                         .step(Some((&seqs, &targets)), sl.as_ref(), self.state.beta.beta());
@@ -387,6 +414,8 @@ impl Learner<'_> {
             "sl_accuracy": if sl_steps > 0 { Some(sl_accuracy) } else { None },
             "beta": beta,
             "approx_kl": mean(sum.approx_kl, steps_taken),
+            "behaviour_kl": behaviour_kl,
+            "count_bonus_mean": bonus_mean,
             "clip_fraction": mean(sum.clip_fraction, steps_taken),
             "grad_norm": mean(sum.grad_norm, steps_taken),
             "policy_lag": lag,

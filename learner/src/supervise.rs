@@ -195,7 +195,7 @@ fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String>
             progress.wall_to_best = Some(progress.wall_s);
         }
         read_updates(&plan.run_dir, &mut progress);
-        let line = progress_line(&stats, &progress);
+        let line = progress_line(&stats, &progress, plan.config.run.algo.imitates());
         if tty {
             eprint!("\r\x1b[2K{line}");
         } else if last_line.elapsed() >= Duration::from_secs(10) {
@@ -222,10 +222,12 @@ fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String>
     }
 }
 
-fn progress_line(s: &Stats, p: &Progress) -> String {
+/// The one-line progress display; the baselines follow no demonstrations, so theirs has no
+/// imitation probability.
+fn progress_line(s: &Stats, p: &Progress, imitates: bool) -> String {
     let rate = s.steps as f64 / p.wall_s.max(1e-9);
-    format!(
-        "steps {} ({:.0}/s) | best {} | avg40 {} | distinct {} | updates {} | imitate p {:.2}",
+    let mut line = format!(
+        "steps {} ({:.0}/s) | best {} | avg40 {} | distinct {} | updates {}",
         s.steps,
         rate,
         s.best.map_or("-".into(), |b| format!("{}", b.ret)),
@@ -233,8 +235,11 @@ fn progress_line(s: &Stats, p: &Progress) -> String {
             .map_or("-".into(), |a| format!("{a:.2}")),
         s.entries,
         p.updates,
-        s.imitation_probability
-    )
+    );
+    if imitates {
+        line.push_str(&format!(" | imitate p {:.2}", s.imitation_probability));
+    }
+    line
 }
 
 /// Counts the learner's updates from the new lines of its metrics file.
@@ -332,6 +337,7 @@ fn summarize(plan: &Plan, end: End, p: &Progress, stats: Option<&Stats>) -> Valu
         "seed": plan.config.run.seed,
         "actors": plan.config.actors.count,
         "sync": plan.config.run.sync,
+        "algo": plan.config.run.algo.name(),
         "env": plan.config.env.name,
     })
 }

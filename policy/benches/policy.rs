@@ -75,6 +75,7 @@ fn training(cr: &mut Criterion) {
         advantages: uniform(&mut rng, n),
         returns: uniform(&mut rng, n),
         old_values: vec![0.0; n],
+        behaviour_weights: Vec::new(),
     };
     let sl = batch(&c, 32, 8, &mut rng);
     // The learner's minibatches on Key-Door-Treasure (F = 3): B sequences × T steps of PPO
@@ -98,6 +99,7 @@ fn training(cr: &mut Criterion) {
             advantages: uniform(&mut rng, b * t),
             returns: uniform(&mut rng, b * t),
             old_values: vec![0.0; b * t],
+            behaviour_weights: Vec::new(),
         };
         group.throughput(Throughput::Elements((b * t) as u64));
         group.bench_function(

@@ -32,6 +32,10 @@ pub struct PpoTargets {
     pub returns: Vec<f32>,
     /// Value estimates of the behaviour policy, for the clipped value loss.
     pub old_values: Vec<f32>,
+    /// Decoupled PPO's importance weights π_prox/π_behav (truncated) when `old_log_probs`
+    /// are the proximal policy's rather than the behaviour policy's; empty means on-policy
+    /// (every weight 1).
+    pub behaviour_weights: Vec<f32>,
 }
 
 /// PPO hyper-parameters (Table 2 and OpenAI baselines' ppo2).
@@ -128,6 +132,10 @@ impl PpoTargets {
         for (name, len) in fields {
             assert_eq!(len, n, "PpoTargets::{name} must have b × t entries");
         }
+        assert!(
+            self.behaviour_weights.is_empty() || self.behaviour_weights.len() == n,
+            "PpoTargets::behaviour_weights must be empty or have b × t entries"
+        );
     }
 }
 
@@ -161,6 +169,11 @@ impl PpoTargets {
             advantages: rows(&self.advantages),
             returns: rows(&self.returns),
             old_values: rows(&self.old_values),
+            behaviour_weights: if self.behaviour_weights.is_empty() {
+                Vec::new()
+            } else {
+                rows(&self.behaviour_weights)
+            },
         }
     }
 }

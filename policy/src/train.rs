@@ -386,7 +386,8 @@ impl Trainer {
 
     /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
     /// `sl` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
-    /// and entropy bonus, global gradient-norm clipping and an Adam step. Masked steps
+    /// and entropy bonus (each step's surrogate weighted by `behaviour_weights` when given),
+    /// global gradient-norm clipping and an Adam step. Masked steps
     /// contribute nothing. With neither batch there is nothing to learn from: no step is
     /// taken and the stats are zero.
     ///
@@ -413,8 +414,14 @@ impl Trainer {
                 .zip(&batch.mask)
                 .map(|(&a, &m)| if m == 0.0 { 0.0 } else { a })
                 .collect();
+            let mut advantages = normalise_advantages(&padded_zero, &batch.mask);
+            // Decoupled PPO: the surrogate max(−Â·ρ, −Â·clip(ρ)) is linear in Â, so weighting
+            // each step by π_prox/π_behav is weighting its normalised advantage.
+            for (a, w) in advantages.iter_mut().zip(&targets.behaviour_weights) {
+                *a *= w;
+            }
             let targets = PpoTargets {
-                advantages: normalise_advantages(&padded_zero, &batch.mask),
+                advantages,
                 ..targets.clone()
             };
             (batch, targets)

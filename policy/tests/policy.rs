@@ -64,6 +64,7 @@ fn random_targets(n: usize, seed: u64) -> PpoTargets {
         advantages: uniform(&mut rng, n, 1.0),
         returns: uniform(&mut rng, n, 1.0),
         old_values: uniform(&mut rng, n, 0.2),
+        behaviour_weights: Vec::new(),
     }
 }
 
@@ -431,6 +432,32 @@ fn same_seed_gives_bit_identical_training() {
     );
 }
 
+#[test]
+fn behaviour_weights_scale_each_steps_surrogate() {
+    let c = config();
+    let batch = random_batch(&c, 4, 6, 8);
+    let step = |weights: Vec<f32>| {
+        let mut t = Trainer::new(&c, 3, PpoHyper::default());
+        let targets = PpoTargets {
+            behaviour_weights: weights,
+            ..random_targets(24, 9)
+        };
+        (t.step(Some((&batch, &targets)), None, 0.0), t.weights())
+    };
+    let (plain, plain_weights) = step(Vec::new());
+    let (ones, ones_weights) = step(vec![1.0; 24]);
+    assert_eq!(plain, ones, "weights of 1 are the on-policy case");
+    assert_eq!(plain_weights, ones_weights);
+    // The surrogate is linear in the weight: doubling every weight doubles the policy loss
+    // and leaves the value and entropy terms alone.
+    let (doubled, doubled_weights) = step(vec![2.0; 24]);
+    assert!(plain.policy_loss.abs() > 1e-4, "{plain:?}");
+    assert!((doubled.policy_loss - 2.0 * plain.policy_loss).abs() < 1e-5);
+    assert_eq!(doubled.value_loss, plain.value_loss);
+    assert_eq!(doubled.entropy, plain.entropy);
+    assert_ne!(doubled_weights, plain_weights);
+}
+
 /// Run by `training_does_not_depend_on_the_thread_count` in a child process.
 #[test]
 #[ignore = "helper, run by training_does_not_depend_on_the_thread_count"]
@@ -651,6 +678,7 @@ fn ppo_raises_the_probability_of_the_advantageous_action() {
                 .map(|&a| if a == 2 { 1.0 } else { -1.0 })
                 .collect(),
             old_values: values.clone(),
+            behaviour_weights: Vec::new(),
         };
         let stats = t.step(Some((&batch(actions), &targets)), None, 0.0);
         if iteration == 0 {

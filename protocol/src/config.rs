@@ -28,6 +28,8 @@ pub struct RunConfig {
     /// Actors wait for the weights of update k before segment k + 1 (on-policy PPO as in
     /// the paper, reproducible episode for episode); otherwise they never wait.
     pub sync: bool,
+    /// The method: DTSIL or one of the paper's baselines (§4.2).
+    pub algo: Algo,
 }
 
 impl Default for RunConfig {
@@ -37,7 +39,66 @@ impl Default for RunConfig {
             steps: 3_000_000,
             stop_avg_return: None,
             sync: false,
+            algo: Algo::Dtsil,
         }
+    }
+}
+
+/// The methods the paper compares, on the same actors, learner and buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// DTSIL: demonstrations from the buffer (Alg. 3), Eq. 1's reward, PPO + β·SL.
+    Dtsil,
+    /// DTSIL with the count bonus 1/sqrt(N(e_t)) added to Eq. 1's reward (§4.4).
+    DtsilExp,
+    /// PPO on f(r_t): no demonstration (its input stays all zeros), no imitation reward, no SL.
+    Ppo,
+    /// PPO with the count bonus: f(r_t) + 1/sqrt(N(e_t)).
+    PpoExp,
+}
+
+impl Algo {
+    pub const ALL: [Algo; 4] = [Algo::Dtsil, Algo::DtsilExp, Algo::Ppo, Algo::PpoExp];
+
+    /// The config and command-line spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Dtsil => "dtsil",
+            Algo::DtsilExp => "dtsil-exp",
+            Algo::Ppo => "ppo",
+            Algo::PpoExp => "ppo-exp",
+        }
+    }
+
+    /// Follows demonstrations from the buffer and learns from them with SL.
+    pub fn imitates(self) -> bool {
+        matches!(self, Algo::Dtsil | Algo::DtsilExp)
+    }
+
+    /// Adds the count-based exploration bonus to the reward.
+    pub fn count_bonus(self) -> bool {
+        matches!(self, Algo::DtsilExp | Algo::PpoExp)
+    }
+}
+
+impl std::fmt::Display for Algo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Algo::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+                format!("unknown algo '{s}': use one of {}", names.join(", "))
+            })
     }
 }
 
@@ -85,7 +146,7 @@ impl Default for ActorsConfig {
             count: 2,
             envs: 16,
             rollout_len: 32,
-            max_rounds_ahead: 2,
+            max_rounds_ahead: 1,
         }
     }
 }
@@ -142,6 +203,9 @@ pub struct PpoConfig {
     /// Gradient shards per training step, each on a thread of its own. Part of the run's
     /// definition: the float sums (and so the run) depend on it, not on the machine.
     pub gradient_shards: usize,
+    /// Decoupled PPO's truncation ρ̄ of the importance weight π_prox/π_behav, for segments
+    /// an older policy collected (async mode); on-policy segments have weight 1.
+    pub behaviour_weight_cap: f32,
 }
 
 impl Default for PpoConfig {
@@ -159,6 +223,7 @@ impl Default for PpoConfig {
             batch_segments: 32,
             checkpoint_every: 50,
             gradient_shards: 2,
+            behaviour_weight_cap: 1.0,
         }
     }
 }
@@ -302,6 +367,12 @@ impl ExperimentConfig {
                 self.ppo.lr
             ));
         }
+        if !(self.ppo.behaviour_weight_cap > 0.0 && self.ppo.behaviour_weight_cap.is_finite()) {
+            return Err(format!(
+                "ppo.behaviour_weight_cap = {} is out of range: use a positive number, e.g. 1",
+                self.ppo.behaviour_weight_cap
+            ));
+        }
         let b = &self.buffer;
         if !(b.top_fraction > 0.0 && b.top_fraction <= 1.0) {
             return Err(format!(
@@ -390,11 +461,17 @@ mod tests {
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_some_and(|e| e == "toml") {
-                ExperimentConfig::load(&path).unwrap();
+                let c = ExperimentConfig::load(&path).unwrap();
+                if path.ends_with("toy_montezuma.toml") {
+                    // Table 2 and 3: Δt 4, satisfactory 11,600.
+                    assert_eq!(c.env.name, "toy-montezuma");
+                    assert_eq!(c.dtsil.delta_t, 4);
+                    assert_eq!(c.buffer.satisfactory_return, 11_600.0);
+                }
                 seen += 1;
             }
         }
-        assert!(seen > 0);
+        assert!(seen >= 2);
     }
 
     #[test]
@@ -420,5 +497,27 @@ mod tests {
         assert!(e.contains("section.key=value"), "{e}");
         let e = ExperimentConfig::load_with(Some(Path::new("/no/such.toml")), &[]).unwrap_err();
         assert!(e.contains("/no/such.toml"), "{e}");
+    }
+
+    #[test]
+    fn algos_parse_by_name_and_say_what_they_use() {
+        let c = ExperimentConfig::parse("[run]\nalgo = \"ppo-exp\"\n").unwrap();
+        assert_eq!(c.run.algo, Algo::PpoExp);
+        assert_eq!(ExperimentConfig::default().run.algo, Algo::Dtsil);
+        for algo in Algo::ALL {
+            assert_eq!(algo.name().parse::<Algo>(), Ok(algo));
+        }
+        let flags = |a: Algo| (a.imitates(), a.count_bonus());
+        assert_eq!(flags(Algo::Dtsil), (true, false));
+        assert_eq!(flags(Algo::DtsilExp), (true, true));
+        assert_eq!(flags(Algo::Ppo), (false, false));
+        assert_eq!(flags(Algo::PpoExp), (false, true));
+        let e = "ppo-sill".parse::<Algo>().unwrap_err();
+        assert!(
+            e.contains("ppo-sill") && e.contains("dtsil, dtsil-exp, ppo, ppo-exp"),
+            "{e}"
+        );
+        let e = ExperimentConfig::parse("[run]\nalgo = \"a2c\"\n").unwrap_err();
+        assert!(e.contains("a2c") && !e.contains('\n'), "{e}");
     }
 }

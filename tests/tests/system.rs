@@ -124,6 +124,13 @@ fn the_system_trains_and_stops_cleanly() {
     // Metrics, a checkpoint, the curves.
     let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
     assert_eq!(metrics.lines().count() as u64, updates);
+    assert_eq!(summary["algo"], "dtsil");
+    assert!(
+        metrics
+            .lines()
+            .all(|l| serde_json::from_str::<Value>(l).unwrap()["count_bonus_mean"].is_null()),
+        "DTSIL has no count bonus"
+    );
     assert!(dir.join("checkpoint.bin").exists());
     assert!(dir.join("curves.png").exists());
     // Everything stopped and nothing is left in shared memory.
@@ -133,6 +140,39 @@ fn the_system_trains_and_stops_cleanly() {
         "{:?}",
         leftover_ipc_files(&run)
     );
+}
+
+#[test]
+fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
+    let run = unique_run("ppo-exp");
+    let dir = scratch_dir(&run).join("run");
+    let summary = dtsil_run(&run, &dir, &["--algo", "ppo-exp", "--steps", "20000"]);
+    assert_eq!(summary["algo"], "ppo-exp");
+    let episodes = dump(&dir, usize::MAX);
+    assert!(episodes.len() > 200, "{summary}");
+    assert!(
+        episodes.iter().all(|e| e["header"]["demo_mode"] == "none"),
+        "PPO+EXP asked for a demonstration"
+    );
+    let lines: Vec<Value> = fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() >= 5, "{} updates", lines.len());
+    assert!(
+        lines.iter().all(|l| l["sl_accuracy"].is_null()),
+        "PPO+EXP trained on SL batches"
+    );
+    let bonus: Vec<f64> = lines
+        .iter()
+        .map(|l| l["count_bonus_mean"].as_f64().unwrap())
+        .collect();
+    assert!(bonus.iter().all(|&b| b > 0.0 && b <= 1.0), "{bonus:?}");
+    // Visits accumulate over the run, so the bonus falls as the embeddings grow familiar.
+    assert!(bonus.last().unwrap() < &(bonus[0] * 0.5), "{bonus:?}");
+    assert!(no_process_of(&run));
+    assert!(leftover_ipc_files(&run).is_empty());
 }
 
 #[test]
@@ -156,6 +196,22 @@ fn sync_mode_repeats_the_run_episode_for_episode() {
     assert!(
         a.iter()
             .any(|e| e["header"]["weight_version"].as_u64().unwrap() >= 2)
+    );
+    // On-policy: before each update's first gradient step the learner's policy is the one
+    // the actors acted by, demo encodings included, so log π matches to rounding.
+    let metrics = fs::read_to_string(da.join("metrics.jsonl")).unwrap();
+    let kls: Vec<f64> = metrics
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["behaviour_kl"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(kls.len() >= 10, "{} updates", kls.len());
+    assert!(
+        kls.iter().all(|&kl| kl < 1e-9),
+        "behaviour KL per update: {kls:?}"
     );
     assert!(leftover_ipc_files(&first).is_empty() && leftover_ipc_files(&second).is_empty());
 }

@@ -264,6 +264,13 @@ impl Level {
         (usize::from(r.width), usize::from(r.height))
     }
 
+    /// The widest and the tallest room's sizes.
+    pub fn max_room_size(&self) -> (usize, usize) {
+        self.rooms.iter().fold((0, 0), |(w, h), r| {
+            (w.max(usize::from(r.width)), h.max(usize::from(r.height)))
+        })
+    }
+
     pub fn start(&self) -> Pos {
         self.start
     }
@@ -486,11 +493,17 @@ impl Env for GridEnv {
         if self.domain.room_in_embedding { 4 } else { 3 }
     }
 
-    /// (x, y, Σr) scaled to 0..1 by the room size and the level's largest return; with rooms,
-    /// the room's (X, Y) on the level grid first, scaled by the level's extent, because the
-    /// room index alone says nothing about where a room lies.
+    /// (x, y, Σr) scaled to 0..1 by the room size and the level's largest return, then x and
+    /// y once more as one-hot rows (as wide as the widest room, as tall as the tallest); with
+    /// rooms, the room's (X, Y) on the level grid first, scaled by the level's extent, because
+    /// the room index alone says nothing about where a room lies. The one-hot part is there
+    /// because neighbouring cells differ by only 1/16 in the scaled part: too little for the
+    /// policy to tell where it stands, so it learns the demonstration's actions as an
+    /// open-loop sequence that fails from every other start.
     fn feature_dim(&self) -> usize {
-        if self.domain.room_in_embedding { 5 } else { 3 }
+        let (w, h) = self.level.max_room_size();
+        let places = if self.domain.room_in_embedding { 2 } else { 0 };
+        places + 3 + w + h
     }
 
     fn features(&self, embedding: &Embedding, out: &mut [f32]) {
@@ -511,15 +524,19 @@ impl Env for GridEnv {
             scale(pos.y, h - 1),
             return_so_far as f32 / self.level.max_return.max(1) as f32,
         ];
+        let mut at = 0;
         if self.domain.room_in_embedding {
             let (px, py) = self.level.room_place(pos.room);
             let (min, span) = (self.level.place_min, self.level.place_span);
             out[0] = scale(u16::from(px - min.0), usize::from(span.0));
             out[1] = scale(u16::from(py - min.1), usize::from(span.1));
-            out[2..].copy_from_slice(&tail);
-        } else {
-            out.copy_from_slice(&tail);
+            at = 2;
         }
+        out[at..at + 3].copy_from_slice(&tail);
+        let (max_w, _) = self.level.max_room_size();
+        let one_hot = at + 3;
+        out[one_hot + usize::from(pos.x)] = 1.0;
+        out[one_hot + max_w + usize::from(pos.y)] = 1.0;
     }
 
     fn time_limit(&self) -> usize {

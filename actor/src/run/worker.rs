@@ -39,6 +39,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         shaping: RewardShaping::Clip2,
     };
     let sync = config.run.sync;
+    let imitates = config.run.algo.imitates();
 
     let (mut inference, mut version) =
         match wait_for_weights(&endpoint, &weights, None, FIRST_WEIGHTS_TIMEOUT)? {
@@ -104,7 +105,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
 
     let mut round: u64 = 0;
     for (env_index, slot) in slots.iter_mut().enumerate() {
-        let demo = request_demo(&mut buffer, slot)?;
+        let demo = request_demo(&mut buffer, slot, imitates)?;
         let header = header(actor_id, env_index, slot.episodes_done);
         let reset_seed = slot.rng.random();
         slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
@@ -135,6 +136,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                     Mode::Policy => sample_categorical(logits, &mut slot.rng),
                     Mode::Random => (slot.rng.random_range(0..n_actions), 0.0),
                 };
+                let embedding = slot.env.embedding();
                 let transition = slot
                     .env
                     .step(Action::Discrete(action))
@@ -150,16 +152,23 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                     let followed = slot
                         .follower
                         .observe(&transition.embedding, transition.reward);
+                    // The baselines have no demonstration: their reward is f(r_t) alone.
+                    let reward = if imitates {
+                        followed.reward
+                    } else {
+                        rules.shaping.apply(transition.reward)
+                    };
                     let seg = &mut slot.segment;
                     // x holds the features of e_t, the state this action was taken in.
                     seg.features
                         .extend_from_slice(&x[i * feature_dim..(i + 1) * feature_dim]);
+                    seg.embeddings.push(embedding);
                     seg.chunk.push(chunk);
                     seg.reset.push(slot.reset_next);
                     seg.actions.push(action);
                     seg.log_probs.push(log_prob);
                     seg.values.push(out.values[i]);
-                    seg.rewards.push(followed.reward);
+                    seg.rewards.push(reward);
                     seg.dones.push(transition.done || followed.completed);
                     slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
                     slot.reset_next = false;
@@ -174,7 +183,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                     episodes
                         .send(&episode, IPC_TIMEOUT)
                         .map_err(|e| e.to_string())?;
-                    let demo = request_demo(&mut buffer, slot)?;
+                    let demo = request_demo(&mut buffer, slot, imitates)?;
                     let header = header(actor_id, i, slot.episodes_done);
                     let reset_seed = slot.rng.random();
                     slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
@@ -234,6 +243,11 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                     .load_weights(&w.bytes)
                     .map_err(|e| e.to_string())?;
                 version = w.version;
+                // A chunk's encoding is part of the policy: the old weights' encodings would
+                // make the actor act by a policy the learner never computes.
+                for slot in &mut slots {
+                    slot.needs_encoding = true;
+                }
             }
             Some(_) => {}
             None if wanted.is_some() => break,
@@ -272,11 +286,16 @@ fn header(actor: u32, env: usize, episode: u64) -> EpisodeHeader {
 }
 
 /// Alg. 3 through the buffer service: a demonstration for the slot's next episode, drawn
-/// with a seed from the slot's own RNG so the draw is reproducible.
+/// with a seed from the slot's own RNG so the draw is reproducible. The baselines
+/// (`imitates` false) follow none.
 fn request_demo(
     buffer: &mut BufferClient,
     slot: &mut Slot,
+    imitates: bool,
 ) -> Result<Option<(DemoMode, Vec<Embedding>)>, String> {
+    if !imitates {
+        return Ok(None);
+    }
     let seed: u64 = slot.rng.random();
     match buffer
         .request(&BufferRequest::Demo { seed }, IPC_TIMEOUT)

@@ -32,6 +32,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    learner::allocator::keep_freed_memory();
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {

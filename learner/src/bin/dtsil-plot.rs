@@ -1,7 +1,8 @@
 //! `dtsil-plot`: PNG learning curves from the learner's metrics JSON-lines files.
 //!
 //! `curves` draws the four panels of the paper's Fig. 4 for one run; `compare` draws one figure
-//! per metric with one mean-and-band curve per labelled set of runs.
+//! per metric with one mean-and-band curve per labelled set of runs; `table` prints their final
+//! numbers as Markdown.
 
 use std::collections::HashMap;
 use std::fs;
@@ -78,6 +79,19 @@ enum Command {
         #[arg(required = true, value_name = "LABEL=GLOB_OR_FILES")]
         runs: Vec<String>,
     },
+    /// A Markdown table of final numbers per labelled set of runs, from their summary.json.
+    ///
+    /// One row per LABEL: runs, best return, average return of the last 40 episodes and
+    /// distinct embeddings at the end (mean, min–max), runs that reached the optimum and the
+    /// env steps they took to it (median, min–max).
+    Table {
+        /// The optimum return (e.g. 8 on Key-Door-Treasure, 11600 on Toy Montezuma).
+        #[arg(long)]
+        optimum: f64,
+        /// LABEL=FILES: a label and its runs' summary.json files, as for `compare`.
+        #[arg(required = true, value_name = "LABEL=GLOB_OR_FILES")]
+        runs: Vec<String>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -92,6 +106,7 @@ fn main() -> ExitCode {
             metric,
             runs,
         } => compare(&out_dir, &metric, &runs),
+        Command::Table { optimum, runs } => table(optimum, &runs),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -190,6 +205,84 @@ fn compare(out_dir: &Path, metrics: &[String], runs: &[String]) -> Result<(), St
         println!("{}", out.display());
     }
     Ok(())
+}
+
+/// Prints the Markdown table of `Command::Table`.
+fn table(optimum: f64, runs: &[String]) -> Result<(), String> {
+    println!(
+        "| method | runs | best return | avg return (last 40) | distinct embeddings | reached {optimum} | env steps to it |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (label, files) in labelled_files(runs)? {
+        let summaries = files
+            .iter()
+            .map(|file| {
+                let text = fs::read_to_string(file)
+                    .map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+                serde_json::from_str::<Value>(&text)
+                    .map_err(|e| format!("{} is not a summary.json: {e}", file.display()))
+            })
+            .collect::<Result<Vec<Value>, String>>()?;
+        let field = |name: &str| -> Vec<f64> {
+            summaries.iter().filter_map(|s| s[name].as_f64()).collect()
+        };
+        let to_optimum: Vec<f64> = summaries
+            .iter()
+            .filter(|s| s["best_return"].as_f64().is_some_and(|b| b >= optimum))
+            .filter_map(|s| s["steps_to_best"].as_f64())
+            .collect();
+        println!(
+            "| {label} | {} | {} | {} | {} | {}/{} | {} |",
+            summaries.len(),
+            spread(&field("best_return"), mean),
+            spread(&field("avg_return_last40"), mean),
+            spread(&field("distinct_embeddings"), mean),
+            to_optimum.len(),
+            summaries.len(),
+            spread(&to_optimum, median),
+        );
+    }
+    Ok(())
+}
+
+fn mean(v: &mut [f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// "centre (min–max)" of the values, "-" without any.
+fn spread(values: &[f64], centre: fn(&mut [f64]) -> f64) -> String {
+    if values.is_empty() {
+        return "-".into();
+    }
+    let mut v = values.to_vec();
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+    let c = centre(&mut v);
+    let show = |x: f64| {
+        if x.abs() >= 1000.0 {
+            format!("{:.0}", x)
+        } else {
+            format!("{:.2}", x)
+        }
+    };
+    if v.len() == 1 {
+        show(c)
+    } else {
+        format!("{} ({}–{})", show(c), show(lo), show(hi))
+    }
 }
 
 /// Parses `LABEL=FILES` arguments into labels (in first-seen order) with their expanded files.

@@ -41,6 +41,9 @@ struct Cli {
     /// Actors wait for the weights of update k before round k + 1 (reproducible).
     #[arg(long)]
     sync: bool,
+    /// The method: dtsil, dtsil-exp, ppo or ppo-exp [default: the config's run.algo].
+    #[arg(long)]
+    algo: Option<protocol::config::Algo>,
     /// The run folder [default: runs/<config>-s<seed>-<time>].
     #[arg(long, value_name = "DIR")]
     run_dir: Option<PathBuf>,
@@ -62,6 +65,9 @@ fn main() -> ExitCode {
         }
         if cli.sync {
             overrides.push("run.sync=true".into());
+        }
+        if let Some(algo) = cli.algo {
+            overrides.push(format!("run.algo=\"{algo}\""));
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
