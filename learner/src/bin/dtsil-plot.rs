@@ -272,7 +272,7 @@ fn spread(values: &[f64], centre: fn(&mut [f64]) -> f64) -> String {
         });
     let c = centre(&mut v);
     let show = |x: f64| {
-        if x.abs() >= 1000.0 {
+        if x.abs() >= 1000.0 || x.fract() == 0.0 {
             format!("{:.0}", x)
         } else {
             format!("{:.2}", x)
