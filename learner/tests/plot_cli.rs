@@ -250,3 +250,44 @@ fn plot_cli_compare_keeps_label_colours_when_a_label_lacks_the_metric() {
     assert!(count(curve_colour(1)) > 300);
     assert!(count(curve_colour(0)) <= 24 * 3);
 }
+
+#[test]
+fn plot_cli_table_summarises_each_label() {
+    let dir = scratch_dir("table");
+    let summary = |name: &str, best: f64, avg: f64, distinct: u32, steps: u64| {
+        let path = dir.join(format!("{name}/summary.json"));
+        fs::create_dir_all(path.parent().unwrap()).unwrap();
+        fs::write(
+            &path,
+            format!(
+                "{{\"best_return\": {best}, \"avg_return_last40\": {avg}, \
+                 \"distinct_embeddings\": {distinct}, \"steps_to_best\": {steps}}}"
+            ),
+        )
+        .unwrap();
+    };
+    summary("dtsil-s0", 8.0, 7.5, 300, 100_000);
+    summary("dtsil-s1", 8.0, 7.7, 310, 140_000);
+    summary("dtsil-s2", 8.0, 7.9, 290, 120_000);
+    summary("ppo-s0", 3.0, 2.5, 120, 5_000);
+    let out = dtsil_plot(&[
+        "table",
+        "--optimum",
+        "8",
+        &format!("dtsil={}/dtsil-s*/summary.json", dir.display()),
+        &format!("ppo={}/ppo-s*/summary.json", dir.display()),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "{text}");
+    assert!(lines[0].contains("reached 8"), "{text}");
+    assert_eq!(
+        lines[2],
+        "| dtsil | 3 | 8 (8–8) | 7.70 (7.50–7.90) | 300 (290–310) | 3/3 | 120000 (100000–140000) |"
+    );
+    // A run below the optimum does not count towards the steps to it.
+    assert_eq!(lines[3], "| ppo | 1 | 3 | 2.50 | 120 | 0/1 | - |");
+    let err = failure(&["table", "--optimum", "8", "x=/no/such/summary.json"]);
+    assert!(err.contains("/no/such/summary.json"), "{err}");
+}
