@@ -55,10 +55,7 @@ pub fn set_proximal(prepared: &mut [Prepared], logits: &[f32], t: usize, n_actio
     for (i, p) in prepared.iter_mut().enumerate() {
         for (step, &action) in p.segment.actions.iter().enumerate() {
             let at = (i * t + step) * n_actions;
-            let row = &logits[at..at + n_actions];
-            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let log_z = max + row.iter().map(|l| (l - max).exp()).sum::<f32>().ln();
-            let log_prox = row[action as usize] - log_z;
+            let log_prox = policy::log_prob(&logits[at..at + n_actions], action as usize);
             let d = f64::from(log_prox - p.segment.log_probs[step]);
             kl += 0.5 * d * d;
             steps += 1;

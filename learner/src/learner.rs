@@ -323,14 +323,6 @@ impl Learner<'_> {
         let update_started = Instant::now();
         // An env whose whole round came after its demo was complete has nothing for PPO.
         batch.retain(|q| !q.segment.is_empty());
-        let bonus_mean = self.config.run.algo.count_bonus().then(|| {
-            let total: f64 = batch
-                .iter_mut()
-                .map(|q| self.state.visits.add_bonus(&mut q.segment))
-                .sum();
-            let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
-            total / steps.max(1) as f64
-        });
         let ppo = self.config.ppo.clone();
         let version = self.state.updates;
         let lag = batch
@@ -339,6 +331,13 @@ impl Learner<'_> {
             .sum::<f64>()
             / batch.len().max(1) as f64;
         let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
+        let bonus_mean = self.config.run.algo.count_bonus().then(|| {
+            let total: f64 = batch
+                .iter_mut()
+                .map(|q| self.state.visits.add_bonus(&mut q.segment))
+                .sum();
+            total / steps.max(1) as f64
+        });
         let mut prepared: Vec<Prepared> = batch
             .iter()
             .map(|q| batch::prepare(&q.segment, ppo.gamma, ppo.lambda))

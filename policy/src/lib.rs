@@ -18,6 +18,7 @@ mod adam;
 mod attention;
 mod backend;
 mod batch;
+mod categorical;
 mod config;
 mod error;
 mod gru;
@@ -28,6 +29,7 @@ mod train;
 mod weights;
 
 pub use batch::{PpoHyper, PpoTargets, SequenceBatch, TrainStats};
+pub use categorical::log_prob;
 pub use config::{Head, PolicyConfig};
 pub use error::PolicyError;
 pub use inference::{Inference, StepOutput};

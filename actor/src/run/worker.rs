@@ -392,7 +392,6 @@ fn gather(
 pub fn sample_categorical(logits: &[f32], rng: &mut ChaCha8Rng) -> (u32, f32) {
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let sum: f32 = logits.iter().map(|l| (l - max).exp()).sum();
-    let log_z = max + sum.ln();
     let mut u = rng.random::<f32>() * sum;
     let mut chosen = logits.len() - 1;
     for (a, l) in logits.iter().enumerate() {
@@ -403,7 +402,7 @@ pub fn sample_categorical(logits: &[f32], rng: &mut ChaCha8Rng) -> (u32, f32) {
         }
         u -= p;
     }
-    (chosen as u32, logits[chosen] - log_z)
+    (chosen as u32, policy::log_prob(logits, chosen))
 }
 
 #[cfg(test)]
