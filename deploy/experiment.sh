@@ -2,7 +2,7 @@
 # The paper's comparison on one domain: every algo × seed as a run of its own, one after
 # another, then one PNG per metric with a mean-and-band curve per algo and a Markdown table of
 # final numbers.
-#   deploy/experiment.sh CONFIG [--algos dtsil,ppo,ppo-exp] [--seeds 5] [--steps N]
+#   deploy/experiment.sh CONFIG [--algos dtsil,ppo,ppo-exp,ppo-sil] [--seeds 5] [--steps N]
 #                        [--optimum R] [--out DIR] [-- extra dtsil-run arguments]
 # Runs go to DIR/ALGO-sSEED (default DIR: runs/experiment-<config>-<time>); a run folder that
 # already has its summary.json is kept, so an interrupted experiment picks up where it stopped.
@@ -19,7 +19,7 @@ usage() {
 config=$1
 shift
 [[ -f $config ]] || { echo "error: no config file $config (pass one of configs/*.toml)" >&2; exit 1; }
-algos=dtsil,ppo,ppo-exp
+algos=dtsil,ppo,ppo-exp,ppo-sil
 seeds=5
 steps=
 optimum=
@@ -63,10 +63,16 @@ for algo in "${algo_list[@]}"; do
     done
 done
 
+# The runs listed by name: a glob like ppo-s* would also take ppo-sil's runs.
 metrics=() summaries=()
 for algo in "${algo_list[@]}"; do
-    metrics+=("$algo=$out/$algo-s*/metrics.jsonl")
-    summaries+=("$algo=$out/$algo-s*/summary.json")
+    m=() s=()
+    for ((seed = 0; seed < seeds; seed++)); do
+        m+=("$out/$algo-s$seed/metrics.jsonl")
+        s+=("$out/$algo-s$seed/summary.json")
+    done
+    metrics+=("$algo=$(IFS=,; echo "${m[*]}")")
+    summaries+=("$algo=$(IFS=,; echo "${s[*]}")")
 done
 target/release/dtsil-plot compare --out-dir "$out" \
     --metric avg_return_last40,best_return,distinct_embeddings "${metrics[@]}" > /dev/null

@@ -50,6 +50,8 @@ pub struct Recovery {
     pub cut_bytes: u64,
     pub cut_reason: Option<String>,
     pub cut_file: Option<PathBuf>,
+    /// Why the snapshot was set aside (as `snapshot.bin.corrupt`) and the whole log replayed.
+    pub snapshot_discarded: Option<String>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -74,12 +76,36 @@ impl Store {
         fs::create_dir_all(dir).map_err(io_error(dir, "cannot create data directory"))?;
         let mut recovery = Recovery::default();
         let snapshot_path = dir.join(SNAPSHOT_FILE);
-        let (log_offset, state) = if snapshot_path.exists() {
-            let snapshot = read_snapshot(&snapshot_path)?;
-            recovery.snapshot_episodes = snapshot.state.episodes_ingested;
-            (snapshot.log_offset, snapshot.state)
+        let snapshot = if snapshot_path.exists() {
+            match read_snapshot(&snapshot_path) {
+                Ok(snapshot) => Some(snapshot),
+                // The log holds every episode: a damaged snapshot is set aside and the
+                // buffer rebuilt from the whole log.
+                Err(SnapshotError::Damaged(why)) => {
+                    let aside = dir.join(format!("{SNAPSHOT_FILE}.corrupt"));
+                    fs::rename(&snapshot_path, &aside).map_err(io_error(
+                        &snapshot_path,
+                        "cannot move aside the corrupt snapshot",
+                    ))?;
+                    tracing::warn!(
+                        "snapshot {} is corrupt ({why}): moved to {}, rebuilding the buffer from {LOG_FILE}",
+                        snapshot_path.display(),
+                        aside.display()
+                    );
+                    recovery.snapshot_discarded = Some(why);
+                    None
+                }
+                Err(SnapshotError::Store(e)) => return Err(e),
+            }
         } else {
-            (LOG_HEADER_LEN, BufferState::default())
+            None
+        };
+        let (log_offset, state) = match snapshot {
+            Some(snapshot) => {
+                recovery.snapshot_episodes = snapshot.state.episodes_ingested;
+                (snapshot.log_offset, snapshot.state)
+            }
+            None => (LOG_HEADER_LEN, BufferState::default()),
         };
         let mut buffer = TrajectoryBuffer::from_state(state);
 
@@ -280,18 +306,19 @@ fn read_record(bytes: &[u8]) -> Result<(Episode, usize), String> {
     Ok((episode, end))
 }
 
-fn read_snapshot(path: &Path) -> Result<Snapshot, StoreError> {
-    let corrupt = |why: &str| {
-        StoreError(format!(
-            "snapshot {} is corrupt ({why}): move it away and restart; the buffer is then rebuilt from {LOG_FILE}",
-            path.display()
-        ))
-    };
+/// Why a snapshot was not read: damage (the log can stand in for it) or a file that could
+/// not be read at all.
+enum SnapshotError {
+    Damaged(String),
+    Store(StoreError),
+}
+
+fn read_snapshot(path: &Path) -> Result<Snapshot, SnapshotError> {
     let body = framed::read(path, SNAPSHOT_MAGIC, FORMAT_VERSION).map_err(|e| match e {
-        FrameError::Io(e) => io_error(path, "cannot read snapshot")(e),
-        FrameError::Damaged(why) => corrupt(&why),
+        FrameError::Io(e) => SnapshotError::Store(io_error(path, "cannot read snapshot")(e)),
+        FrameError::Damaged(why) => SnapshotError::Damaged(why),
     })?;
-    postcard::from_bytes(&body).map_err(|_| corrupt("undecodable"))
+    postcard::from_bytes(&body).map_err(|_| SnapshotError::Damaged("undecodable".into()))
 }
 
 #[cfg(test)]
@@ -357,23 +384,28 @@ mod tests {
     }
 
     #[test]
-    fn a_corrupt_snapshot_is_an_error_naming_the_fix() {
+    fn a_corrupt_snapshot_is_set_aside_and_the_log_rebuilds_the_buffer() {
         let dir = temp_dir("corrupt");
-        let (mut store, buffer, _) = Store::open(&dir).unwrap();
+        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(1, 0.0), (2, 1.0)]));
         store.snapshot(&buffer).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(2, 0.0), (3, 5.0)]));
+        store.sync().unwrap();
         drop(store);
         let snap = dir.join(SNAPSHOT_FILE);
         let mut bytes = fs::read(&snap).unwrap();
         let last = bytes.len() - 1;
         bytes[last] ^= 0xff;
         fs::write(&snap, bytes).unwrap();
-        let err = Store::open(&dir).err().unwrap().to_string();
-        assert!(
-            err.contains("corrupt") && err.contains("move it away"),
-            "{err}"
+        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        assert_eq!(restored.state(), buffer.state());
+        assert_eq!(recovery.log_episodes, 2);
+        assert_eq!(
+            recovery.snapshot_discarded.as_deref(),
+            Some("checksum mismatch")
         );
+        assert!(!snap.exists() && dir.join("snapshot.bin.corrupt").exists());
         fs::write(dir.join(LOG_FILE), b"not a log at all").unwrap();
-        fs::remove_file(&snap).unwrap();
         let err = Store::open(&dir).err().unwrap().to_string();
         assert!(err.contains("not a dtsil episode log"), "{err}");
         fs::remove_dir_all(&dir).unwrap();

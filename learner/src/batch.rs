@@ -115,24 +115,38 @@ pub fn ppo_batch(
     layout: &Layout,
     weight_cap: f32,
 ) -> (SequenceBatch, PpoTargets) {
-    let b = prepared.len();
-    let t = prepared
-        .iter()
-        .map(|p| p.segment.len())
-        .max()
-        .unwrap_or(0)
-        .max(1);
-    let (f, d) = (layout.feature_dim, layout.demo_len);
-    let mut batch = empty_batch(b, t, layout);
+    let segments: Vec<&RolloutSegment> = prepared.iter().map(|p| p.segment).collect();
+    let batch = segment_sequences(&segments, layout);
+    let n = batch.b * batch.t;
     let mut targets = PpoTargets {
-        old_log_probs: vec![0.0; b * t],
-        advantages: vec![0.0; b * t],
-        returns: vec![0.0; b * t],
-        old_values: vec![0.0; b * t],
-        behaviour_weights: vec![0.0; b * t],
+        old_log_probs: vec![0.0; n],
+        advantages: vec![0.0; n],
+        returns: vec![0.0; n],
+        old_values: vec![0.0; n],
+        behaviour_weights: vec![0.0; n],
     };
     for (i, p) in prepared.iter().enumerate() {
         let s = p.segment;
+        for step in 0..s.len() {
+            let at = i * batch.t + step;
+            let proximal = p.proximal_log_probs[step];
+            targets.old_log_probs[at] = proximal;
+            targets.behaviour_weights[at] = (proximal - s.log_probs[step]).exp().min(weight_cap);
+            targets.advantages[at] = p.advantages[step];
+            targets.returns[at] = p.returns[step];
+            targets.old_values[at] = s.values[step];
+        }
+    }
+    (batch, targets)
+}
+
+/// Segments as B sequences padded to the longest, batch-major, replaying what the actor saw:
+/// its GRU state at the start, its resets, the demo chunk in force and the action taken.
+pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> SequenceBatch {
+    let t = segments.iter().map(|s| s.len()).max().unwrap_or(0).max(1);
+    let (f, d) = (layout.feature_dim, layout.demo_len);
+    let mut batch = empty_batch(segments.len(), t, layout);
+    for (i, s) in segments.iter().enumerate() {
         batch.h0[i * layout.hidden..(i + 1) * layout.hidden].copy_from_slice(&s.h0);
         for step in 0..s.len() {
             let at = i * t + step;
@@ -143,15 +157,9 @@ pub fn ppo_batch(
             batch.reset[at] = s.reset[step];
             batch.actions[at] = s.actions[step];
             batch.mask[at] = 1.0;
-            let proximal = p.proximal_log_probs[step];
-            targets.old_log_probs[at] = proximal;
-            targets.behaviour_weights[at] = (proximal - s.log_probs[step]).exp().min(weight_cap);
-            targets.advantages[at] = p.advantages[step];
-            targets.returns[at] = p.returns[step];
-            targets.old_values[at] = s.values[step];
         }
     }
-    (batch, targets)
+    batch
 }
 
 /// SL sequences from buffer windows (Eq. 3): the agent is taken to follow the stored

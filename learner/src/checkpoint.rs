@@ -9,7 +9,8 @@ use crate::count_bonus::VisitCounts;
 use crate::schedule::BetaSchedule;
 use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::fs;
+use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"DTSILLRN";
 const FORMAT_VERSION: u32 = 2;
@@ -28,14 +29,52 @@ pub struct LearnerState {
     pub visits: VisitCounts,
 }
 
+/// The previous checkpoint, kept next to `path` as `<path>.prev`.
+pub fn previous(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_owned();
+    name.push(".prev");
+    path.with_file_name(name)
+}
+
+/// Writes `state` to `path` atomically; the checkpoint it replaces, if intact, becomes
+/// [`previous`], the fallback of [`load`].
 pub fn save(path: &Path, state: &LearnerState) -> Result<(), String> {
     let body =
         postcard::to_stdvec(state).map_err(|e| format!("cannot encode a checkpoint: {e}"))?;
+    if read(path).is_ok() {
+        fs::rename(path, previous(path)).map_err(|e| {
+            format!(
+                "cannot keep the previous checkpoint of {}: {e}",
+                path.display()
+            )
+        })?;
+    }
     framed::write(path, MAGIC, FORMAT_VERSION, &body)
         .map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
 }
 
+/// Reads the checkpoint at `path`; when it is missing or damaged but its [`previous`] one is
+/// intact, that one (with a warning).
 pub fn load(path: &Path) -> Result<LearnerState, String> {
+    let error = match read(path) {
+        Ok(state) => return Ok(state),
+        Err(error) => error,
+    };
+    let fallback = previous(path);
+    match read(&fallback) {
+        Ok(state) => {
+            tracing::warn!(
+                "{error}; resuming from the previous checkpoint {} (update {})",
+                fallback.display(),
+                state.updates
+            );
+            Ok(state)
+        }
+        Err(_) => Err(error),
+    }
+}
+
+fn read(path: &Path) -> Result<LearnerState, String> {
     let corrupt = |why: &str| {
         format!(
             "checkpoint {} is corrupt ({why}): resume from another checkpoint or start without --resume",
@@ -58,7 +97,6 @@ pub fn load(path: &Path) -> Result<LearnerState, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::fs;
 
     fn state() -> LearnerState {
         LearnerState {
@@ -100,6 +138,36 @@ mod tests {
                 .unwrap_err()
                 .contains("cannot read checkpoint")
         );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_damaged_checkpoint_falls_back_to_the_previous_one() {
+        let dir = std::env::temp_dir().join(format!("dtsil-ckpt-prev-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        let (first, second) = (
+            state(),
+            LearnerState {
+                updates: 8,
+                ..state()
+            },
+        );
+        save(&path, &first).unwrap();
+        assert!(!previous(&path).exists(), "nothing to keep yet");
+        save(&path, &second).unwrap();
+        assert_eq!(load(&path).unwrap(), second);
+        // Truncated (a crash of a copy, a full disk elsewhere): the previous one is used.
+        let bytes = fs::read(&path).unwrap();
+        fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        assert_eq!(load(&path).unwrap(), first);
+        // A damaged file is never kept as the fallback.
+        save(&path, &second).unwrap();
+        assert_eq!(load(&previous(&path)).unwrap(), first);
+        fs::remove_file(&path).unwrap();
+        assert_eq!(load(&path).unwrap(), first, "a missing checkpoint too");
+        fs::remove_file(previous(&path)).unwrap();
+        assert!(load(&path).unwrap_err().contains("cannot read checkpoint"));
         fs::remove_dir_all(&dir).unwrap();
     }
 }

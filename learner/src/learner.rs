@@ -1,12 +1,15 @@
-//! The learner process (DESIGN §6): rollouts in, PPO (Eq. 2) + β·SL (Eq. 3) updates,
-//! weights out after every update, checkpoints, metrics.
+//! The learner process (DESIGN §6): rollouts in, PPO (Eq. 2) + β·SL (Eq. 3) updates (or a
+//! baseline's), weights out after every update, checkpoints, metrics.
 
 use crate::batch::{self, Layout, Prepared};
 use crate::checkpoint::{self, LearnerState};
 use crate::metrics::MetricsLog;
 use crate::schedule::BetaSchedule;
+use crate::sil::SilReplay;
 use actor::env::{ActionSpace, Env, make_env};
-use policy::{PolicyConfig, PpoHyper, TrainStats, Trainer};
+use policy::{
+    Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
+};
 use protocol::config::ExperimentConfig;
 use protocol::seed::{self, stream};
 use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
@@ -25,8 +28,9 @@ const IPC_TIMEOUT: Duration = Duration::from_secs(60);
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 pub const METRICS_FILE: &str = "metrics.jsonl";
 
-/// A segment waiting for an update, with the weight version that acted.
+/// A segment waiting for an update, with the actor and the weight version that acted.
 struct Queued {
+    actor: u32,
     version: u64,
     segment: RolloutSegment,
 }
@@ -44,6 +48,8 @@ pub struct Learner<'a> {
     started: Instant,
     steps_at_start: Option<u64>,
     rejected_rollouts: u64,
+    /// PPO+SIL's replay of past steps (`algo = "ppo-sil"` only).
+    sil: Option<SilReplay>,
 }
 
 /// The policy shape a config implies (Appendix E with the env's sizes).
@@ -126,6 +132,16 @@ pub fn run_learner(
     };
 
     trainer.set_shards(config.ppo.gradient_shards);
+    trainer.set_sil(SilHyper {
+        value_coef: config.sil.value_coef,
+        max_advantage: config.sil.max_advantage,
+    });
+    // Not in checkpoints: a resumed PPO+SIL run refills its replay from new episodes.
+    let sil = config
+        .run
+        .algo
+        .self_imitates()
+        .then(|| SilReplay::new(config.sil.clone(), config.ppo.gamma));
     let endpoint = Endpoint::join(run, "learner").map_err(|e| e.to_string())?;
     let rollouts = endpoint.rollout_receiver().map_err(|e| e.to_string())?;
     let mut learner = Learner {
@@ -144,6 +160,7 @@ pub fn run_learner(
         started: Instant::now(),
         steps_at_start: None,
         rejected_rollouts: 0,
+        sil,
         config,
     };
     learner.publish()?;
@@ -176,6 +193,7 @@ pub fn run_learner(
                 // Empty segments count too: the actors' staleness bound counts env rounds.
                 for segment in rollout.segments {
                     queue.push_back(Queued {
+                        actor: rollout.actor,
                         version: rollout.weight_version,
                         segment,
                     });
@@ -197,10 +215,12 @@ pub fn run_learner(
                 let batch = round_rollouts
                     .into_iter()
                     .flat_map(|r| {
-                        let version = r.weight_version;
-                        r.segments
-                            .into_iter()
-                            .map(move |segment| Queued { version, segment })
+                        let (actor, version) = (r.actor, r.weight_version);
+                        r.segments.into_iter().map(move |segment| Queued {
+                            actor,
+                            version,
+                            segment,
+                        })
                     })
                     .collect();
                 if let Err(e) = learner.update(batch) {
@@ -316,9 +336,28 @@ impl Learner<'_> {
         }
     }
 
+    /// PPO+SIL's replayed batch for one training step: drawn by priority, valued by the
+    /// current policy (which also refreshes the drawn priorities), and left out when none of
+    /// its steps returned more than its value. Adds the draw's fraction of steps with R > V
+    /// to `better` and counts the draw.
+    fn sil_batch(
+        &mut self,
+        rng: &mut ChaCha8Rng,
+        better: &mut (f64, usize),
+    ) -> Option<(SequenceBatch, SilTargets)> {
+        let replay = self.sil.as_mut()?;
+        let draw = replay.draw(&self.layout, rng)?;
+        let (_, values) = self.trainer.evaluate(&draw.sequences);
+        let (targets, fraction) = replay.targets(&draw, &values);
+        better.0 += fraction;
+        better.1 += 1;
+        targets.map(|t| (draw.sequences, t))
+    }
+
     /// One update: GAE per segment, the learner's current log-probabilities as decoupled
     /// PPO's proximal policy, then `epochs` passes over shuffled minibatches of segments, each
-    /// step minimising L_PPO + β·L_SL; then the new weights go out.
+    /// step minimising L_PPO + β·L_SL (DTSIL) or L_PPO + L_SIL (PPO+SIL); then the new
+    /// weights go out.
     fn update(&mut self, mut batch: Vec<Queued>) -> Result<(), String> {
         let update_started = Instant::now();
         // An env whose whole round came after its demo was complete has nothing for PPO.
@@ -331,6 +370,11 @@ impl Learner<'_> {
             .sum::<f64>()
             / batch.len().max(1) as f64;
         let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
+        if let Some(replay) = &mut self.sil {
+            for q in &batch {
+                replay.add(q.actor, q.segment.clone());
+            }
+        }
         let bonus_mean = self.config.run.algo.count_bonus().then(|| {
             let total: f64 = batch
                 .iter_mut()
@@ -355,10 +399,15 @@ impl Learner<'_> {
             self.config.run.seed,
             &[stream::LEARNER, version],
         ));
+        let mut sil_rng = ChaCha8Rng::seed_from_u64(seed::derive(
+            self.config.run.seed,
+            &[stream::SIL_REPLAY, version],
+        ));
         let mut order: Vec<usize> = (0..prepared.len()).collect();
         let per_minibatch = prepared.len().div_ceil(ppo.minibatches).max(1);
         let mut sum = TrainStats::default();
-        let (mut steps_taken, mut sl_steps) = (0usize, 0usize);
+        let (mut steps_taken, mut sl_steps, mut sil_steps) = (0usize, 0usize, 0usize);
+        let mut sil_better = (0.0f64, 0usize);
         for _ in 0..ppo.epochs {
             order.shuffle(&mut rng);
             for chunk in order.chunks(per_minibatch) {
@@ -373,12 +422,17 @@ impl Learner<'_> {
                 } else {
                     None
                 };
-                let stats =
-                    self.trainer
-                        .step(Some((&seqs, &targets)), sl.as_ref(), self.state.beta.beta());
+                let sil = self.sil_batch(&mut sil_rng, &mut sil_better);
+                let stats = self.trainer.step_with(Objectives {
+                    ppo: Some((&seqs, &targets)),
+                    sl: sl.as_ref(),
+                    beta: self.state.beta.beta(),
+                    sil: sil.as_ref().map(|(s, t)| (s, t)),
+                });
                 add(&mut sum, &stats, sl.is_some());
                 steps_taken += 1;
                 sl_steps += usize::from(sl.is_some());
+                sil_steps += usize::from(sil.is_some());
             }
         }
         let mean = |v: f32, n: usize| if n == 0 { 0.0 } else { v / n as f32 };
@@ -415,6 +469,10 @@ impl Learner<'_> {
             "approx_kl": mean(sum.approx_kl, steps_taken),
             "behaviour_kl": behaviour_kl,
             "count_bonus_mean": bonus_mean,
+            "sil_policy_loss": self.sil.is_some().then(|| mean(sum.sil_policy_loss, sil_steps)),
+            "sil_value_loss": self.sil.is_some().then(|| mean(sum.sil_value_loss, sil_steps)),
+            "sil_better_fraction": self.sil.is_some().then(|| sil_better.0 / sil_better.1.max(1) as f64),
+            "sil_replay_steps": self.sil.as_ref().map(SilReplay::steps),
             "clip_fraction": mean(sum.clip_fraction, steps_taken),
             "grad_norm": mean(sum.grad_norm, steps_taken),
             "policy_lag": lag,
@@ -463,4 +521,6 @@ fn add(sum: &mut TrainStats, s: &TrainStats, with_sl: bool) {
         sum.sl_loss += s.sl_loss;
         sum.sl_accuracy += s.sl_accuracy;
     }
+    sum.sil_policy_loss += s.sil_policy_loss;
+    sum.sil_value_loss += s.sil_value_loss;
 }

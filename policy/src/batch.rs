@@ -38,6 +38,50 @@ pub struct PpoTargets {
     pub behaviour_weights: Vec<f32>,
 }
 
+/// Self-imitation targets for a [`SequenceBatch`] of replayed steps (Oh et al. 2018).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SilTargets {
+    /// B × T: R_t, the discounted return of the step's episode from t on.
+    pub returns: Vec<f32>,
+    /// B × T: the prioritised replay's importance-sampling weight of the step's sequence.
+    pub weights: Vec<f32>,
+    /// The steps the losses are averaged over (the paper's code: the steps with R > V, but
+    /// at least a minimum), the same for every shard of the batch.
+    pub count: f32,
+}
+
+/// Self-imitation's hyper-parameters (Oh et al. 2018, Appendix A).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SilHyper {
+    /// β^sil, the weight of the value term.
+    pub value_coef: f32,
+    /// (R − V)+ is clipped at this in the policy term.
+    pub max_advantage: f32,
+}
+
+impl Default for SilHyper {
+    fn default() -> Self {
+        SilHyper {
+            value_coef: 0.01,
+            max_advantage: 1.0,
+        }
+    }
+}
+
+/// What one training step minimises: L_PPO (Eq. 2) + β·L_SL (Eq. 3) + L_SIL (Oh et al.
+/// 2018), each term present when its batch is.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Objectives<'a> {
+    /// On-policy sequences and their PPO targets.
+    pub ppo: Option<(&'a SequenceBatch, &'a PpoTargets)>,
+    /// Buffer trajectories to imitate.
+    pub sl: Option<&'a SequenceBatch>,
+    /// β of Eq. 3.
+    pub beta: f32,
+    /// Replayed past sequences and their returns.
+    pub sil: Option<(&'a SequenceBatch, &'a SilTargets)>,
+}
+
 /// PPO hyper-parameters (Table 2 and OpenAI baselines' ppo2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PpoHyper {
@@ -84,6 +128,10 @@ pub struct TrainStats {
     pub clip_fraction: f32,
     /// Global gradient norm before clipping.
     pub grad_norm: f32,
+    /// Self-imitation's policy term over the replayed batch.
+    pub sil_policy_loss: f32,
+    /// Self-imitation's value term ½((R − V)+)² (before β^sil).
+    pub sil_value_loss: f32,
 }
 
 impl SequenceBatch {
@@ -174,6 +222,32 @@ impl PpoTargets {
             } else {
                 rows(&self.behaviour_weights)
             },
+        }
+    }
+}
+
+impl SilTargets {
+    pub(crate) fn check(&self, n: usize) {
+        assert_eq!(
+            self.returns.len(),
+            n,
+            "SilTargets::returns must have b × t entries"
+        );
+        assert_eq!(
+            self.weights.len(),
+            n,
+            "SilTargets::weights must have b × t entries"
+        );
+        assert!(self.count > 0.0, "SilTargets::count must be positive");
+    }
+
+    /// The targets of sequences `range` (of `t` steps each).
+    pub(crate) fn sequences(&self, range: std::ops::Range<usize>, t: usize) -> SilTargets {
+        let rows = |v: &[f32]| v[range.start * t..range.end * t].to_vec();
+        SilTargets {
+            returns: rows(&self.returns),
+            weights: rows(&self.weights),
+            count: self.count,
         }
     }
 }

@@ -28,7 +28,9 @@ mod network;
 mod train;
 mod weights;
 
-pub use batch::{PpoHyper, PpoTargets, SequenceBatch, TrainStats};
+pub use batch::{
+    Objectives, PpoHyper, PpoTargets, SequenceBatch, SilHyper, SilTargets, TrainStats,
+};
 pub use categorical::log_prob;
 pub use config::{Head, PolicyConfig};
 pub use error::PolicyError;

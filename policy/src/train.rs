@@ -5,11 +5,12 @@ use std::collections::HashMap;
 use burn::tensor::{Device, Int, Tensor, TensorData, activation::log_softmax};
 
 use crate::{
-    PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, TrainStats,
+    Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, SilHyper,
+    SilTargets, TrainStats,
     adam::Adam,
     backend,
     batch::shard_ranges,
-    loss::{self, PpoInputs},
+    loss::{self, PpoInputs, SilInputs},
     network::{self, DemoEncoding, Net},
     weights::{self, CHECKPOINT_MAGIC, Reader, Writer},
 };
@@ -25,6 +26,8 @@ pub struct Trainer {
     adam: Adam,
     /// Gradient shards per step, see [`Trainer::set_shards`].
     shards: usize,
+    /// Self-imitation's hyper-parameters, see [`Trainer::set_sil`].
+    sil: SilHyper,
 }
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
@@ -215,11 +218,23 @@ struct Counts {
     sl: f32,
 }
 
-/// One shard's sequences: PPO (with advantages already normalised over the whole minibatch)
-/// and SL.
+/// What every shard of a step shares.
+#[derive(Clone, Copy)]
+struct StepSettings<'a> {
+    config: &'a PolicyConfig,
+    hyper: &'a PpoHyper,
+    sil: &'a SilHyper,
+    device: &'a Device,
+    counts: Counts,
+    beta: f32,
+}
+
+/// One shard's sequences: PPO (with advantages already normalised over the whole minibatch),
+/// SL and SIL.
 struct Shard {
     ppo: Option<(SequenceBatch, PpoTargets)>,
     sl: Option<SequenceBatch>,
+    sil: Option<(SequenceBatch, SilTargets)>,
 }
 
 /// A shard's gradients and its shares of the step's statistics.
@@ -230,22 +245,25 @@ struct ShardOutput {
     entropy: f32,
     sl_loss: f32,
     sl_accuracy: f32,
+    sil_policy_loss: f32,
+    sil_value_loss: f32,
     /// Σ ½(log π − log π_old)² over the shard's real PPO steps.
     kl_sum: f32,
     /// Real PPO steps whose ratio left [1 − ε, 1 + ε].
     clipped: f32,
 }
 
-/// L_PPO (Eq. 2) + β·L_SL (Eq. 3) on one shard, and its gradients with respect to `net`.
-fn shard_step(
-    net: &Net,
-    c: &PolicyConfig,
-    h: &PpoHyper,
-    device: &Device,
-    shard: &Shard,
-    counts: Counts,
-    beta: f32,
-) -> ShardOutput {
+/// L_PPO (Eq. 2) + β·L_SL (Eq. 3) + L_SIL on one shard, and its gradients with respect to
+/// `net`.
+fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> ShardOutput {
+    let StepSettings {
+        config: c,
+        hyper: h,
+        device,
+        counts,
+        beta,
+        ..
+    } = settings;
     let leaves = net.to_autodiff_leaves();
     let mut total: Option<Tensor<1>> = None;
     let mut reported: Vec<Tensor<1>> = Vec::new();
@@ -285,6 +303,24 @@ fn shard_step(
         reported.push(l);
         sl_host = Some((out.raw.detach(), p));
     }
+    let with_sil = shard.sil.is_some();
+    if let Some((batch, targets)) = &shard.sil {
+        let p = prepare(&leaves, c, batch, device);
+        let out = forward(&leaves, c, &p);
+        let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
+        let inputs = SilInputs {
+            returns: tensor1(target(&targets.returns, &p), device),
+            weights: tensor1(target(&targets.weights, &p), device),
+            count: targets.count,
+        };
+        let terms = loss::sil_loss(log_pa, out.values, &inputs, settings.sil.max_advantage);
+        let l = terms.policy.clone() + terms.value.clone().mul_scalar(settings.sil.value_coef);
+        total = Some(match total {
+            Some(t) => t + l,
+            None => l,
+        });
+        reported.extend([terms.policy, terms.value]);
+    }
     let total = total.expect("a shard has a batch");
 
     // Read the reported terms before backward consumes the graph.
@@ -300,6 +336,8 @@ fn shard_step(
         entropy: 0.0,
         sl_loss: 0.0,
         sl_accuracy: 0.0,
+        sil_policy_loss: 0.0,
+        sil_value_loss: 0.0,
         kl_sum: 0.0,
         clipped: 0.0,
     };
@@ -320,6 +358,10 @@ fn shard_step(
     if let Some((raw, p)) = sl_host {
         out.sl_loss = values.next().unwrap_or_default();
         out.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c.n_actions());
+    }
+    if with_sil {
+        out.sil_policy_loss = values.next().unwrap_or_default();
+        out.sil_value_loss = values.next().unwrap_or_default();
     }
 
     let grads = total.backward();
@@ -354,6 +396,7 @@ impl Trainer {
             net,
             adam,
             shards: 1,
+            sil: SilHyper::default(),
         }
     }
 
@@ -384,23 +427,40 @@ impl Trainer {
         self.shards = shards.max(1);
     }
 
-    /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
-    /// `sl` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
-    /// and entropy bonus (each step's surrogate weighted by `behaviour_weights` when given),
-    /// global gradient-norm clipping and an Adam step. Masked steps
-    /// contribute nothing. With neither batch there is nothing to learn from: no step is
-    /// taken and the stats are zero.
-    ///
-    /// # Panics
-    /// If a batch's vectors do not match its `b`, `t` and the configuration, or a real step's
-    /// action is out of range.
+    /// Self-imitation's hyper-parameters, for steps with a SIL batch (they come from the
+    /// run's config, not from checkpoints).
+    pub fn set_sil(&mut self, sil: SilHyper) {
+        self.sil = sil;
+    }
+
+    /// [`Trainer::step_with`] without self-imitation.
     pub fn step(
         &mut self,
         ppo: Option<(&SequenceBatch, &PpoTargets)>,
         sl: Option<&SequenceBatch>,
         beta: f32,
     ) -> TrainStats {
-        if ppo.is_none() && sl.is_none() {
+        self.step_with(Objectives {
+            ppo,
+            sl,
+            beta,
+            sil: None,
+        })
+    }
+
+    /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
+    /// `sl` is given) + L_SIL (Oh et al. 2018, when `sil` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
+    /// and entropy bonus (each step's surrogate weighted by `behaviour_weights` when given),
+    /// global gradient-norm clipping and an Adam step. Masked steps
+    /// contribute nothing. With no batch there is nothing to learn from: no step is taken and
+    /// the stats are zero.
+    ///
+    /// # Panics
+    /// If a batch's vectors do not match its `b`, `t` and the configuration, or a real step's
+    /// action is out of range.
+    pub fn step_with(&mut self, objectives: Objectives) -> TrainStats {
+        let Objectives { ppo, sl, beta, sil } = objectives;
+        if ppo.is_none() && sl.is_none() && sil.is_none() {
             return TrainStats::default();
         }
         let c = self.config;
@@ -434,7 +494,13 @@ impl Trainer {
             .as_ref()
             .map_or(Vec::new(), |(b, _)| shard_ranges(b.b, self.shards));
         let sl_ranges = sl.map_or(Vec::new(), |b| shard_ranges(b.b, self.shards));
-        let shards: Vec<Shard> = (0..ppo_ranges.len().max(sl_ranges.len()))
+        let sil_ranges = sil.map_or(Vec::new(), |(b, t)| {
+            b.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+            t.check(b.b * b.t);
+            shard_ranges(b.b, self.shards)
+        });
+        let n_shards = ppo_ranges.len().max(sl_ranges.len()).max(sil_ranges.len());
+        let shards: Vec<Shard> = (0..n_shards)
             .map(|i| Shard {
                 ppo: ppo
                     .as_ref()
@@ -443,20 +509,31 @@ impl Trainer {
                 sl: sl
                     .zip(sl_ranges.get(i))
                     .map(|(b, r)| b.sequences(r.clone())),
+                sil: sil
+                    .zip(sil_ranges.get(i))
+                    .map(|((b, t), r)| (b.sequences(r.clone()), t.sequences(r.clone(), b.t))),
             })
             .collect();
 
-        let (net, hyper, device) = (&self.net, &self.hyper, &self.autodiff);
+        let (net, hyper) = (&self.net, &self.hyper);
+        let settings = StepSettings {
+            config: &c,
+            hyper,
+            sil: &self.sil,
+            device: &self.autodiff,
+            counts,
+            beta,
+        };
         let outputs: Vec<ShardOutput> = std::thread::scope(|scope| {
             let mut shards = shards.into_iter();
             let first = shards.next().expect("a batch was given");
             let others: Vec<_> = shards
                 .map(|shard| {
                     let net = net.clone();
-                    scope.spawn(move || shard_step(&net, &c, hyper, device, &shard, counts, beta))
+                    scope.spawn(move || shard_step(&net, settings, &shard))
                 })
                 .collect();
-            let mut outputs = vec![shard_step(net, &c, hyper, device, &first, counts, beta)];
+            let mut outputs = vec![shard_step(net, settings, &first)];
             outputs.extend(
                 others
                     .into_iter()
@@ -474,6 +551,8 @@ impl Trainer {
             stats.entropy += out.entropy;
             stats.sl_loss += out.sl_loss;
             stats.sl_accuracy += out.sl_accuracy;
+            stats.sil_policy_loss += out.sil_policy_loss;
+            stats.sil_value_loss += out.sil_value_loss;
             kl += out.kl_sum;
             clipped += out.clipped;
             grads = Some(match grads {
@@ -586,6 +665,7 @@ impl Trainer {
             net,
             adam,
             shards: 1,
+            sil: SilHyper::default(),
         })
     }
 }

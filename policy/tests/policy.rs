@@ -1,8 +1,8 @@
 //! Behaviour of the policy crate through its public API.
 
 use policy::{
-    Inference, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, StepOutput,
-    TrainStats, Trainer, WEIGHTS_FORMAT_VERSION,
+    Inference, Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch,
+    SilHyper, SilTargets, StepOutput, TrainStats, Trainer, WEIGHTS_FORMAT_VERSION,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -545,6 +545,66 @@ fn sl_loss_is_the_mean_negative_log_likelihood_of_the_demo_actions() {
         nll / n
     );
     assert_eq!(stats.policy_loss, 0.0);
+}
+
+/// One self-imitation step on `batch` with every return `value + gap`.
+fn sil_step(t: &mut Trainer, batch: &SequenceBatch, gap: f32) -> TrainStats {
+    let (_, values) = t.evaluate(batch);
+    let targets = SilTargets {
+        returns: values.iter().map(|v| v + gap).collect(),
+        weights: batch.mask.clone(),
+        count: batch.mask.iter().sum(),
+    };
+    t.step_with(Objectives {
+        sil: Some((batch, &targets)),
+        ..Objectives::default()
+    })
+}
+
+#[test]
+fn self_imitation_imitates_only_what_returned_more_than_expected() {
+    let c = config();
+    let batch = random_batch(&c, 4, 6, 40);
+    let log_pa = |t: &Trainer| {
+        let (logits, _) = t.evaluate(&batch);
+        let a = c.n_actions();
+        (0..batch.b * batch.t)
+            .filter(|&i| batch.mask[i] != 0.0)
+            .map(|i| log_softmax(&logits[i * a..(i + 1) * a])[batch.actions[i] as usize])
+            .sum::<f32>()
+    };
+    let mut worse = Trainer::new(&c, 8, PpoHyper::default());
+    let before = (worse.weights(), log_pa(&worse));
+    // R ≤ V everywhere: nothing to imitate, the step changes nothing.
+    let stats = sil_step(&mut worse, &batch, -0.5);
+    assert_eq!((stats.sil_policy_loss, stats.sil_value_loss), (0.0, 0.0));
+    assert_eq!(worse.weights(), before.0);
+
+    let fast = PpoHyper {
+        lr: 3e-3,
+        ..PpoHyper::default()
+    };
+    let mut better = Trainer::new(&c, 8, fast);
+    better.set_sil(SilHyper {
+        value_coef: 0.01,
+        max_advantage: 1.0,
+    });
+    let first = sil_step(&mut better, &batch, 2.0);
+    // The advantage is clipped at 1 in the policy term: the loss is the mean −log π(a).
+    assert!(
+        (first.sil_policy_loss + before.1 / 22.0).abs() < 1e-4,
+        "{first:?}"
+    );
+    assert!((first.sil_value_loss - 2.0).abs() < 1e-4, "{first:?}");
+    for _ in 0..20 {
+        sil_step(&mut better, &batch, 2.0);
+    }
+    assert!(
+        log_pa(&better) > before.1 + 1.0,
+        "the replayed actions got likelier: {} → {}",
+        before.1,
+        log_pa(&better)
+    );
 }
 
 /// A grid walk: the demo is a path of adjacent cells, the agent stands on the demo's cell t,

@@ -13,6 +13,7 @@ pub struct ExperimentConfig {
     pub actors: ActorsConfig,
     pub dtsil: DtsilConfig,
     pub ppo: PpoConfig,
+    pub sil: SilConfig,
     pub buffer: BufferConfig,
 }
 
@@ -56,10 +57,19 @@ pub enum Algo {
     Ppo,
     /// PPO with the count bonus: f(r_t) + 1/sqrt(N(e_t)).
     PpoExp,
+    /// PPO plus self-imitation learning (Oh et al. 2018) from a prioritised replay of the
+    /// learner's past steps.
+    PpoSil,
 }
 
 impl Algo {
-    pub const ALL: [Algo; 4] = [Algo::Dtsil, Algo::DtsilExp, Algo::Ppo, Algo::PpoExp];
+    pub const ALL: [Algo; 5] = [
+        Algo::Dtsil,
+        Algo::DtsilExp,
+        Algo::Ppo,
+        Algo::PpoExp,
+        Algo::PpoSil,
+    ];
 
     /// The config and command-line spelling.
     pub fn name(self) -> &'static str {
@@ -68,6 +78,7 @@ impl Algo {
             Algo::DtsilExp => "dtsil-exp",
             Algo::Ppo => "ppo",
             Algo::PpoExp => "ppo-exp",
+            Algo::PpoSil => "ppo-sil",
         }
     }
 
@@ -79,6 +90,11 @@ impl Algo {
     /// Adds the count-based exploration bonus to the reward.
     pub fn count_bonus(self) -> bool {
         matches!(self, Algo::DtsilExp | Algo::PpoExp)
+    }
+
+    /// Adds the self-imitation loss on replayed past steps.
+    pub fn self_imitates(self) -> bool {
+        self == Algo::PpoSil
     }
 }
 
@@ -228,6 +244,41 @@ impl Default for PpoConfig {
     }
 }
 
+/// Self-imitation learning (Oh et al. 2018, "Self-Imitation Learning", §3 and Appendix A),
+/// with the hyper-parameters of its code; used by `algo = "ppo-sil"` only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SilConfig {
+    /// Replay capacity in env steps (the oldest segments leave first).
+    pub capacity_steps: usize,
+    /// Replayed segments (of T steps) added to every PPO minibatch step.
+    pub batch_segments: usize,
+    /// β^sil: weight of the value term ½((R − V)+)².
+    pub value_coef: f32,
+    /// Priority exponent α: a segment is drawn with probability ∝ p^α.
+    pub alpha: f32,
+    /// Importance-sampling exponent β of the prioritised replay.
+    pub beta: f32,
+    /// (R − V)+ is clipped at this in the policy term (rewards are clipped too).
+    pub max_advantage: f32,
+    /// The losses are means over the steps with R > V, but over at least this many.
+    pub min_steps: usize,
+}
+
+impl Default for SilConfig {
+    fn default() -> Self {
+        Self {
+            capacity_steps: 100_000,
+            batch_segments: 16,
+            value_coef: 0.01,
+            alpha: 0.6,
+            beta: 0.1,
+            max_advantage: 1.0,
+            min_steps: 64,
+        }
+    }
+}
+
 /// When Alg. 3 switches from exploration to imitation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -321,6 +372,8 @@ impl ExperimentConfig {
             ("ppo.minibatches", self.ppo.minibatches),
             ("ppo.batch_segments", self.ppo.batch_segments),
             ("ppo.gradient_shards", self.ppo.gradient_shards),
+            ("sil.capacity_steps", self.sil.capacity_steps),
+            ("sil.batch_segments", self.sil.batch_segments),
         ];
         for (key, value) in positive {
             if value == 0 {
@@ -372,6 +425,19 @@ impl ExperimentConfig {
                 "ppo.behaviour_weight_cap = {} is out of range: use a positive number, e.g. 1",
                 self.ppo.behaviour_weight_cap
             ));
+        }
+        let sil = [
+            ("sil.value_coef", self.sil.value_coef),
+            ("sil.alpha", self.sil.alpha),
+            ("sil.beta", self.sil.beta),
+            ("sil.max_advantage", self.sil.max_advantage),
+        ];
+        for (key, value) in sil {
+            if !(value >= 0.0 && value.is_finite()) {
+                return Err(format!(
+                    "{key} = {value} is out of range: use a number of at least 0"
+                ));
+            }
         }
         let b = &self.buffer;
         if !(b.top_fraction > 0.0 && b.top_fraction <= 1.0) {
@@ -482,6 +548,10 @@ mod tests {
         assert!(e.contains("actors.envs"), "{e}");
         let e = ExperimentConfig::parse("[ppo]\ngamma = 1.5\n").unwrap_err();
         assert!(e.contains("ppo.gamma"), "{e}");
+        let e = ExperimentConfig::parse("[sil]\nalpha = -1\n").unwrap_err();
+        assert!(e.contains("sil.alpha"), "{e}");
+        let e = ExperimentConfig::parse("[sil]\nbatch_segments = 0\n").unwrap_err();
+        assert!(e.contains("sil.batch_segments"), "{e}");
     }
 
     #[test]
@@ -507,14 +577,15 @@ mod tests {
         for algo in Algo::ALL {
             assert_eq!(algo.name().parse::<Algo>(), Ok(algo));
         }
-        let flags = |a: Algo| (a.imitates(), a.count_bonus());
-        assert_eq!(flags(Algo::Dtsil), (true, false));
-        assert_eq!(flags(Algo::DtsilExp), (true, true));
-        assert_eq!(flags(Algo::Ppo), (false, false));
-        assert_eq!(flags(Algo::PpoExp), (false, true));
+        let flags = |a: Algo| (a.imitates(), a.count_bonus(), a.self_imitates());
+        assert_eq!(flags(Algo::Dtsil), (true, false, false));
+        assert_eq!(flags(Algo::DtsilExp), (true, true, false));
+        assert_eq!(flags(Algo::Ppo), (false, false, false));
+        assert_eq!(flags(Algo::PpoExp), (false, true, false));
+        assert_eq!(flags(Algo::PpoSil), (false, false, true));
         let e = "ppo-sill".parse::<Algo>().unwrap_err();
         assert!(
-            e.contains("ppo-sill") && e.contains("dtsil, dtsil-exp, ppo, ppo-exp"),
+            e.contains("ppo-sill") && e.contains("dtsil, dtsil-exp, ppo, ppo-exp, ppo-sil"),
             "{e}"
         );
         let e = ExperimentConfig::parse("[run]\nalgo = \"a2c\"\n").unwrap_err();

@@ -20,10 +20,15 @@ pub fn write(path: &Path, magic: &[u8; 8], version: u32, body: &[u8]) -> std::io
     let mut tmp_name = path.file_name().unwrap_or_default().to_owned();
     tmp_name.push(".tmp");
     let tmp = path.with_file_name(tmp_name);
-    let mut f = fs::File::create(&tmp)?;
-    f.write_all(&bytes)?;
-    f.sync_all()?;
-    fs::rename(&tmp, path)?;
+    let written = fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(&bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = written.and_then(|()| fs::rename(&tmp, path)) {
+        // A full disk leaves the old file as it was and no half-written one next to it.
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
+    }
     // The rename itself must reach the disk too.
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::File::open(dir)?.sync_all()?;

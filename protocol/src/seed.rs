@@ -19,6 +19,7 @@ pub mod stream {
     pub const ENV: u64 = 1;
     pub const POLICY_INIT: u64 = 2;
     pub const LEARNER: u64 = 3;
+    pub const SIL_REPLAY: u64 = 4;
 }
 
 #[cfg(test)]

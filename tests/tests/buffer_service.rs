@@ -161,32 +161,26 @@ fn after_kill_9_every_durably_logged_episode_is_back() {
             .starts_with("episodes.log.cut-at-")
     }));
 
-    // A corrupt snapshot stops the service with a one-line error naming the fix.
+    // A corrupt snapshot is set aside with a warning; the log alone rebuilds the same buffer.
     assert!(service.interrupt().success());
     let snapshot = data.join("snapshot.bin");
     let mut bytes = fs::read(&snapshot).unwrap();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x5a;
     fs::write(&snapshot, bytes).unwrap();
-    let out = integration_tests::run(
-        "dtsil-buffer",
-        &["serve", "--run", &run, "--data-dir", data.to_str().unwrap()],
-    );
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    let last = err.lines().last().unwrap_or_default();
-    assert!(
-        last.starts_with("error: snapshot") && last.contains("move it away"),
-        "{err}"
-    );
-    // Moved away, the log alone rebuilds the same buffer.
-    fs::rename(&snapshot, data.join("snapshot.bad")).unwrap();
     let mut service = start_buffer(&run, &data, &opts, &dir.join("serve4.log"));
     assert_eq!(
         probe(&run, &["stats"])["episodes"].as_u64().unwrap(),
         restored - 1
     );
     assert!(service.interrupt().success());
+    let serve_log = fs::read_to_string(dir.join("serve4.log")).unwrap();
+    assert!(
+        serve_log.contains("is corrupt (checksum mismatch)")
+            && serve_log.contains("rebuilding the buffer from episodes.log"),
+        "{serve_log}"
+    );
+    assert!(data.join("snapshot.bin.corrupt").exists());
     // What the killed processes left behind is cleaned up.
     clean_up_and_check(&run);
 }

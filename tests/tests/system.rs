@@ -4,7 +4,7 @@
 use integration_tests::*;
 use serde_json::Value;
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Small settings so a run of a few ten thousand steps makes several updates even in a
 /// debug build. An update takes two rounds of both actors (16 segments, 8 per round), so
@@ -142,17 +142,18 @@ fn the_system_trains_and_stops_cleanly() {
     );
 }
 
-#[test]
-fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
-    let run = unique_run("ppo-exp");
+/// A 20,000-step run of a baseline `algo`, checked to have asked for no demonstration and
+/// trained on no SL batch; its run id, folder and metrics lines.
+fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Value>) {
+    let run = unique_run(algo);
     let dir = scratch_dir(&run).join("run");
-    let summary = dtsil_run(&run, &dir, &["--algo", "ppo-exp", "--steps", "20000"]);
-    assert_eq!(summary["algo"], "ppo-exp");
+    let summary = dtsil_run(&run, &dir, &["--algo", algo, "--steps", "20000"]);
+    assert_eq!(summary["algo"], algo);
     let episodes = dump(&dir, usize::MAX);
     assert!(episodes.len() > 200, "{summary}");
     assert!(
         episodes.iter().all(|e| e["header"]["demo_mode"] == "none"),
-        "PPO+EXP asked for a demonstration"
+        "{algo} asked for a demonstration"
     );
     let lines: Vec<Value> = fs::read_to_string(dir.join("metrics.jsonl"))
         .unwrap()
@@ -162,8 +163,14 @@ fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
     assert!(lines.len() >= 5, "{} updates", lines.len());
     assert!(
         lines.iter().all(|l| l["sl_accuracy"].is_null()),
-        "PPO+EXP trained on SL batches"
+        "{algo} trained on SL batches"
     );
+    (run, dir, lines)
+}
+
+#[test]
+fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
+    let (run, _, lines) = baseline_run("ppo-exp");
     let bonus: Vec<f64> = lines
         .iter()
         .map(|l| l["count_bonus_mean"].as_f64().unwrap())
@@ -171,6 +178,81 @@ fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
     assert!(bonus.iter().all(|&b| b > 0.0 && b <= 1.0), "{bonus:?}");
     // Visits accumulate over the run, so the bonus falls as the embeddings grow familiar.
     assert!(bonus.last().unwrap() < &(bonus[0] * 0.5), "{bonus:?}");
+    assert!(no_process_of(&run));
+    assert!(leftover_ipc_files(&run).is_empty());
+}
+
+#[test]
+fn ppo_sil_replays_its_own_better_than_expected_steps() {
+    let (run, dir, lines) = baseline_run("ppo-sil");
+    assert!(lines.iter().all(|l| l["count_bonus_mean"].is_null()));
+    let replay: Vec<u64> = lines
+        .iter()
+        .map(|l| l["sil_replay_steps"].as_u64().unwrap())
+        .collect();
+    // Segments join as their episodes end; the replay only grows until it is full.
+    assert!(replay.windows(2).all(|w| w[0] <= w[1]), "{replay:?}");
+    assert!(*replay.last().unwrap() > 5_000, "{replay:?}");
+    let better: Vec<f64> = lines
+        .iter()
+        .map(|l| l["sil_better_fraction"].as_f64().unwrap())
+        .collect();
+    assert!(better.iter().all(|f| (0.0..=1.0).contains(f)), "{better:?}");
+    // The apples pay before V has learned them: some replayed steps beat their value and
+    // the policy term pulls towards them.
+    assert!(
+        lines
+            .iter()
+            .any(|l| l["sil_policy_loss"].as_f64().unwrap() > 0.0),
+        "no self-imitation happened"
+    );
+    // The buffer pictures of Fig. 5, rebuilt from the run's episode log.
+    let pictures = dir.with_file_name("coverage");
+    let out = integration_tests::run(
+        "dtsil-plot",
+        &[
+            "coverage",
+            "--at",
+            "15000,2000",
+            "--out-dir",
+            pictures.to_str().unwrap(),
+            dir.to_str().unwrap(),
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let entries: Vec<u64> = stdout
+        .lines()
+        .map(|l| {
+            l.split(" (")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    assert!(entries.len() == 2 && entries[0] < entries[1], "{stdout}");
+    for steps in [2000, 15000] {
+        let png = fs::read(pictures.join(format!("coverage-{steps}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+    let out = integration_tests::run(
+        "dtsil-plot",
+        &["coverage", "--at", "999999999", dir.to_str().unwrap()],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("ask for points up to"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(no_process_of(&run));
     assert!(leftover_ipc_files(&run).is_empty());
 }

@@ -2,7 +2,7 @@
 //!
 //! `curves` draws the four panels of the paper's Fig. 4 for one run; `compare` draws one figure
 //! per metric with one mean-and-band curve per labelled set of runs; `table` prints their final
-//! numbers as Markdown.
+//! numbers as Markdown; `coverage` draws the buffer pictures of Fig. 5 for one run.
 
 use std::collections::HashMap;
 use std::fs;
@@ -92,6 +92,20 @@ enum Command {
         #[arg(required = true, value_name = "LABEL=GLOB_OR_FILES")]
         runs: Vec<String>,
     },
+    /// The cells the buffer's trajectories visit at points of a run (Fig. 5), one PNG each.
+    ///
+    /// Rebuilds the buffer from the run's episode log and writes
+    /// OUT_DIR/coverage-STEPS.png for every point.
+    Coverage {
+        /// Directory for the PNGs (created if missing) [default: the run folder].
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        /// Env steps to draw the buffer at, comma-separated, e.g. 50000,150000,300000.
+        #[arg(long, value_delimiter = ',', required = true)]
+        at: Vec<u64>,
+        /// The run folder (with config.toml and buffer/episodes.log).
+        run_dir: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -107,6 +121,11 @@ fn main() -> ExitCode {
             runs,
         } => compare(&out_dir, &metric, &runs),
         Command::Table { optimum, runs } => table(optimum, &runs),
+        Command::Coverage {
+            out_dir,
+            at,
+            run_dir,
+        } => coverage(out_dir.as_deref().unwrap_or(&run_dir), &at, &run_dir),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -146,6 +165,17 @@ fn curves(out: &Path, title: Option<String>, metrics: &Path) -> Result<(), Strin
     }
     plot::save_png(&panels, 2, &title.unwrap_or(label), out)?;
     println!("{}", out.display());
+    Ok(())
+}
+
+fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), String> {
+    let pictures = learner::coverage::coverage(run_dir, points)?;
+    fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    for picture in pictures {
+        let path = out_dir.join(format!("coverage-{}.png", picture.env_steps));
+        actor::render::save_png(&picture.image, &path).map_err(|e| e.to_string())?;
+        println!("{} ({} entries)", path.display(), picture.entries);
+    }
     Ok(())
 }
 

@@ -41,7 +41,7 @@ struct Cli {
     /// Actors wait for the weights of update k before round k + 1 (reproducible).
     #[arg(long)]
     sync: bool,
-    /// The method: dtsil, dtsil-exp, ppo or ppo-exp [default: the config's run.algo].
+    /// The method: dtsil, dtsil-exp, ppo, ppo-exp or ppo-sil [default: the config's run.algo].
     #[arg(long)]
     algo: Option<protocol::config::Algo>,
     /// The run folder [default: runs/<config>-s<seed>-<time>].

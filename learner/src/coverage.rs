@@ -1,0 +1,65 @@
+//! The buffer pictures of Fig. 5: which cells the buffer's trajectories visit at points of a
+//! run, rebuilt from the run's episode log by applying Alg. 2 (UpdateBuffer) to its episodes
+//! in the order the buffer service stored them.
+
+use actor::env::make_env;
+use actor::render;
+use buffer_service::buffer::TrajectoryBuffer;
+use buffer_service::persist;
+use image::RgbImage;
+use protocol::config::ExperimentConfig;
+use std::path::Path;
+
+/// The run folder's parts this reads.
+const CONFIG_FILE: &str = "config.toml";
+const BUFFER_DIR: &str = "buffer";
+
+/// One picture: the buffer after the first episodes that add up to `env_steps` steps.
+pub struct Coverage {
+    pub env_steps: u64,
+    /// Entries of the buffer then.
+    pub entries: usize,
+    pub image: RgbImage,
+}
+
+/// The buffer's coverage of the run in `run_dir` at each of `points` (env steps, ascending
+/// or not); an error names a point the run never reached.
+pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, String> {
+    let config = ExperimentConfig::load(&run_dir.join(CONFIG_FILE))?;
+    let mut env = make_env(
+        &config.env.name,
+        config.env.map.as_deref(),
+        config.env.warmup,
+    )
+    .map_err(|e| e.to_string())?;
+    // The objects drawn are those of an episode's start.
+    env.reset(0);
+    let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX)
+        .map_err(|e| format!("{e} (is {} a run folder?)", run_dir.display()))?;
+    let mut points = points.to_vec();
+    points.sort_unstable();
+    let mut buffer = TrajectoryBuffer::new();
+    let (mut steps, mut out) = (0u64, Vec::new());
+    let mut episodes = episodes.iter();
+    for point in points {
+        while steps < point {
+            let Some(episode) = episodes.next() else {
+                return Err(format!(
+                    "the run in {} has {steps} env steps in its episode log: ask for points up to {steps}",
+                    run_dir.display()
+                ));
+            };
+            buffer.update(episode);
+            steps += episode.steps.len() as u64;
+        }
+        let trajectories: Vec<_> = (0..buffer.len())
+            .map(|i| buffer.trajectory_embeddings(i))
+            .collect();
+        out.push(Coverage {
+            env_steps: point,
+            entries: buffer.len(),
+            image: render::visits_image(env.canvas(), &trajectories),
+        });
+    }
+    Ok(out)
+}
