@@ -67,6 +67,11 @@ impl SilReplay {
             return;
         }
         let open = self.open.entry((actor, segment.env)).or_default();
+        // A fresh start while an episode is still open (a restarted actor): that episode's
+        // end will never come, and its steps must not take the new episode's rewards.
+        if segment.reset.first() == Some(&true) {
+            open.clear();
+        }
         open.push(segment);
         let dones: Vec<bool> = open.iter().flat_map(|s| s.dones.iter().copied()).collect();
         let Some(last_done) = dones.iter().rposition(|&d| d) else {
@@ -268,6 +273,17 @@ mod tests {
         // The second segment: 2 (its episode ended there), then 4 + ½·8 = 8.
         assert_eq!(*last, vec![2.0, 8.0]);
         assert_eq!(replay.entries[1].returns, vec![3.0]);
+    }
+
+    #[test]
+    fn an_episode_cut_off_by_a_fresh_start_is_dropped() {
+        let mut replay = SilReplay::new(config(100), 0.5);
+        replay.add(0, segment(&[7.0, 7.0], &[false, false]));
+        let mut restarted = segment(&[1.0], &[true]);
+        restarted.reset[0] = true;
+        replay.add(0, restarted);
+        assert_eq!(replay.steps(), 1);
+        assert_eq!(replay.entries[0].returns, vec![1.0]);
     }
 
     #[test]
