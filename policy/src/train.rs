@@ -449,11 +449,11 @@ impl Trainer {
     }
 
     /// One gradient step on L = L_PPO (Eq. 2, when `ppo` is given) + `beta`·L_SL (Eq. 3, when
-    /// `sl` is given) + L_SIL (Oh et al. 2018, when `sil` is given), with ppo2's per-minibatch advantage normalisation, clipped value loss
-    /// and entropy bonus (each step's surrogate weighted by `behaviour_weights` when given),
-    /// global gradient-norm clipping and an Adam step. Masked steps
-    /// contribute nothing. With no batch there is nothing to learn from: no step is taken and
-    /// the stats are zero.
+    /// `sl` is given) + L_SIL (Oh et al. 2018, when `sil` is given), with ppo2's per-minibatch
+    /// advantage normalisation, clipped value loss and entropy bonus (each step's surrogate
+    /// weighted by `behaviour_weights` when given), global gradient-norm clipping and an Adam
+    /// step. Masked steps contribute nothing. With no batch there is nothing to learn from:
+    /// no step is taken and the stats are zero.
     ///
     /// # Panics
     /// If a batch's vectors do not match its `b`, `t` and the configuration, or a real step's
