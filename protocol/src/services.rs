@@ -122,6 +122,42 @@ fn run_config(run: &RunId) -> Result<Config, IpcError> {
     Ok(config)
 }
 
+/// Where iceoryx2 keeps shared memory on Linux.
+const SHARED_MEMORY_DIR: &str = "/dev/shm";
+
+/// iceoryx2 makes each run's global management segment readable and writable by every user
+/// (mode 0666); a run's shared memory is its user's alone, so that segment is narrowed to
+/// its owner (the processes of a run all run as that user). Its other files already are.
+fn restrict_to_owner(run: &RunId) {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(SHARED_MEMORY_DIR) else {
+        return;
+    };
+    let prefix = run.prefix();
+    for entry in entries.flatten() {
+        if !entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with(prefix.as_str())
+        {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else {
+            continue;
+        };
+        let mode = meta.permissions().mode();
+        if mode & 0o077 != 0 {
+            let owner_only = std::fs::Permissions::from_mode(mode & 0o700);
+            if let Err(e) = std::fs::set_permissions(entry.path(), owner_only) {
+                tracing::warn!(
+                    "cannot make {} private to its owner: {e}",
+                    entry.path().display()
+                );
+            }
+        }
+    }
+}
+
 /// Removes what a run left in shared memory once none of its processes runs any more: the
 /// resources of processes that died (kill -9) and the run's global management segment.
 /// Returns how many dead processes' resources were removed.
@@ -172,6 +208,7 @@ impl Endpoint {
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Ipc>()
             .map_err(iox("creating the node"))?;
+        restrict_to_owner(run);
         Ok(Self {
             node,
             run: run.clone(),

@@ -6,6 +6,7 @@ use protocol::services::Endpoint;
 use protocol::{Action, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, Step, codec};
 use serde_json::Value;
 use std::fs;
+use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
 
 const WAIT: Duration = Duration::from_secs(60);
@@ -54,6 +55,14 @@ fn every_episode_of_two_publishers_is_ingested_and_the_probe_agrees() {
         "{}",
         fs::read_to_string(dir.join("send-b.log")).unwrap()
     );
+
+    // The run's shared memory and service files are its user's alone.
+    let ipc = leftover_ipc_files(&run);
+    assert!(!ipc.is_empty());
+    for file in &ipc {
+        let mode = fs::metadata(file).unwrap().permissions().mode();
+        assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", file.display());
+    }
 
     let stats = probe(&run, &["stats"]);
     // Alg. 2's (return, length, n) per embedding do not depend on the order episodes
