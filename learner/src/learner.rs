@@ -389,8 +389,8 @@ impl Learner<'_> {
         let behaviour_kl = if prepared.is_empty() {
             0.0
         } else {
-            let all: Vec<&Prepared> = prepared.iter().collect();
-            let (seqs, _) = batch::ppo_batch(&all, &self.layout, ppo.behaviour_weight_cap);
+            let segments: Vec<&RolloutSegment> = prepared.iter().map(|p| p.segment).collect();
+            let seqs = batch::segment_sequences(&segments, &self.layout);
             let (logits, _) = self.trainer.evaluate(&seqs);
             let n_actions = self.trainer.config().n_actions();
             batch::set_proximal(&mut prepared, &logits, seqs.t, n_actions)

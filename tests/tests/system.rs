@@ -48,6 +48,15 @@ fn dtsil_run(run: &str, dir: &Path, extra: &[&str]) -> Value {
     serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// The learner's metrics of a run folder, a JSON object per update.
+fn metrics(dir: &Path) -> Vec<Value> {
+    fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
 fn dump(dir: &Path, limit: usize) -> Vec<Value> {
     let data = dir.join("buffer");
     let out = integration_tests::run(
@@ -122,13 +131,11 @@ fn the_system_trains_and_stops_cleanly() {
         );
     }
     // Metrics, a checkpoint, the curves.
-    let metrics = fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
-    assert_eq!(metrics.lines().count() as u64, updates);
+    let lines = metrics(&dir);
+    assert_eq!(lines.len() as u64, updates);
     assert_eq!(summary["algo"], "dtsil");
     assert!(
-        metrics
-            .lines()
-            .all(|l| serde_json::from_str::<Value>(l).unwrap()["count_bonus_mean"].is_null()),
+        lines.iter().all(|l| l["count_bonus_mean"].is_null()),
         "DTSIL has no count bonus"
     );
     assert!(dir.join("checkpoint.bin").exists());
@@ -155,11 +162,7 @@ fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Value>) {
         episodes.iter().all(|e| e["header"]["demo_mode"] == "none"),
         "{algo} asked for a demonstration"
     );
-    let lines: Vec<Value> = fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = metrics(&dir);
     assert!(lines.len() >= 5, "{} updates", lines.len());
     assert!(
         lines.iter().all(|l| l["sl_accuracy"].is_null()),
@@ -281,14 +284,9 @@ fn sync_mode_repeats_the_run_episode_for_episode() {
     );
     // On-policy: before each update's first gradient step the learner's policy is the one
     // the actors acted by, demo encodings included, so log π matches to rounding.
-    let metrics = fs::read_to_string(da.join("metrics.jsonl")).unwrap();
-    let kls: Vec<f64> = metrics
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<Value>(l).unwrap()["behaviour_kl"]
-                .as_f64()
-                .unwrap()
-        })
+    let kls: Vec<f64> = metrics(&da)
+        .iter()
+        .map(|l| l["behaviour_kl"].as_f64().unwrap())
         .collect();
     assert!(kls.len() >= 10, "{} updates", kls.len());
     assert!(
