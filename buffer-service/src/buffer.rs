@@ -73,6 +73,58 @@ pub struct BufferState {
     pub embedding_dim: Option<u32>,
 }
 
+impl BufferState {
+    /// Checks what a restored state must satisfy for the buffer built on it to work: one
+    /// entry per embedding, all of the run's dimension; each entry's trajectory a non-empty
+    /// prefix of a stored episode it is counted in; finite returns; counts that add up.
+    pub fn check(&self) -> Result<(), String> {
+        let mut refs: HashMap<EpisodeKey, u32> = HashMap::new();
+        let mut seen = std::collections::HashSet::with_capacity(self.entries.len());
+        let mut visits: u64 = 0;
+        let dim = self.embedding_dim.map(|d| d as usize);
+        for (i, e) in self.entries.iter().enumerate() {
+            let bad = |why: &str| Err(format!("entry {i}: {why}"));
+            if !seen.insert(e.embedding) {
+                return bad("a second entry for its embedding");
+            }
+            if dim.is_some_and(|d| e.embedding.dim() != d) {
+                return bad("an embedding of another dimension");
+            }
+            let Some(episode) = self.episodes.get(&e.episode) else {
+                return bad("its episode is not stored");
+            };
+            if e.length == 0 || e.length as usize > episode.steps.len() {
+                return bad("a trajectory longer than its episode");
+            }
+            if !e.ret.is_finite() || e.n == 0 {
+                return bad("a non-finite return or no visit");
+            }
+            visits = visits
+                .checked_add(e.n)
+                .ok_or_else(|| format!("entry {i}: visit counts overflow"))?;
+            *refs.entry(e.episode).or_default() += 1;
+        }
+        for (key, episode) in &self.episodes {
+            if refs.get(key).copied().unwrap_or(0) != episode.refs {
+                return Err(format!(
+                    "episode {key}: reference count {} is wrong",
+                    episode.refs
+                ));
+            }
+            let dims_ok = std::iter::once(&episode.start)
+                .chain(episode.steps.iter().map(|s| &s.embedding))
+                .all(|x| dim.is_none_or(|d| x.dim() == d));
+            if !dims_ok || *key >= self.episodes_ingested {
+                return Err(format!("episode {key}: not one this buffer could hold"));
+            }
+        }
+        if self.recent.len() > RECENT_EPISODES {
+            return Err("more recent episodes than kept".into());
+        }
+        Ok(())
+    }
+}
+
 /// The buffer with its indexes: embedding → entry, the 1/sqrt(n) sum tree, the ranking.
 #[derive(Debug, Default)]
 pub struct TrajectoryBuffer {
@@ -353,6 +405,28 @@ pub(crate) mod tests {
                 })
                 .collect(),
         }
+    }
+
+    #[test]
+    fn a_state_that_does_not_add_up_fails_its_check() {
+        let mut b = TrajectoryBuffer::new();
+        b.update(&episode(0, &[(1, 0.0), (2, 1.0)]));
+        b.update(&episode(0, &[(3, 0.0)]));
+        assert_eq!(b.state().check(), Ok(()));
+        let broken = |edit: &dyn Fn(&mut BufferState)| {
+            let mut s = b.state().clone();
+            edit(&mut s);
+            s.check().unwrap_err()
+        };
+        assert!(broken(&|s| s.entries[0].length = 9).contains("longer than its episode"));
+        assert!(broken(&|s| s.entries[0].episode = 42).contains("not stored"));
+        assert!(broken(&|s| s.entries[1].embedding = s.entries[0].embedding).contains("second"));
+        assert!(broken(&|s| s.entries[0].ret = f64::NAN).contains("non-finite"));
+        assert!(broken(&|s| s.entries[0].n = u64::MAX).contains("overflow"));
+        assert!(
+            broken(&|s| s.episodes.values_mut().for_each(|e| e.refs += 1)).contains("reference")
+        );
+        assert!(broken(&|s| s.embedding_dim = Some(2)).contains("dimension"));
     }
 
     #[test]

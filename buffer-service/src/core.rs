@@ -2,6 +2,7 @@
 //! Used both by the live service and by the offline `ingest` command, so both say the same.
 
 use crate::buffer::TrajectoryBuffer;
+use crate::ledger::Ledger;
 use crate::sampling;
 use protocol::config::BufferConfig;
 use protocol::{BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec};
@@ -15,6 +16,10 @@ pub const MAX_SL_BATCH: u32 = 4096;
 pub struct BufferCore {
     pub buffer: TrajectoryBuffer,
     pub config: BufferConfig,
+    /// Which episodes of each actor the buffer holds (kept up to date by the service).
+    pub ledger: Ledger,
+    /// This start of the service, as actors see it in their ledgers.
+    pub incarnation: u64,
     rejected: BTreeMap<Rejection, u64>,
     /// Ingested episodes not yet fsync'd (kept up to date by the service).
     pub unsynced: u64,
@@ -29,6 +34,8 @@ impl BufferCore {
         Self {
             buffer,
             config,
+            ledger: Ledger::default(),
+            incarnation: 0,
             rejected: BTreeMap::new(),
             unsynced: 0,
             received: HashMap::new(),
@@ -146,6 +153,9 @@ impl BufferCore {
             }
             BufferRequest::Received { sender } => {
                 BufferResponse::Received(self.received.get(sender).copied().unwrap_or(0))
+            }
+            BufferRequest::Ledger { actor } => {
+                BufferResponse::Ledger(self.ledger.of_actor(*actor, self.incarnation))
             }
             // Committing changes the buffer and its log: the service does it.
             BufferRequest::Commit { .. } => {

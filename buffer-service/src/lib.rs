@@ -4,6 +4,7 @@
 pub mod buffer;
 pub mod core;
 pub mod jsonl;
+pub mod ledger;
 pub mod persist;
 pub mod rank;
 pub mod report;

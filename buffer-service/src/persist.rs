@@ -4,6 +4,7 @@
 //! it; a torn or corrupt tail is reported, saved aside and cut, never silently accepted.
 
 use crate::buffer::{BufferState, TrajectoryBuffer};
+use crate::ledger::Ledger;
 use protocol::Episode;
 use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
@@ -13,9 +14,12 @@ use std::path::{Path, PathBuf};
 
 const LOG_MAGIC: &[u8; 8] = b"DTSILLOG";
 const SNAPSHOT_MAGIC: &[u8; 8] = b"DTSILSNP";
-/// Version of the on-disk formats (bumped with `protocol::PROTOCOL_VERSION` changes that
-/// alter `Episode` or `BufferState`).
-const FORMAT_VERSION: u32 = 1;
+/// Version of the log's format (bumped with `protocol::PROTOCOL_VERSION` changes that alter
+/// `Episode`).
+const LOG_VERSION: u32 = 1;
+/// Version of the snapshot's format (bumped when `BufferState` or `Ledger` change); a
+/// snapshot of another version is set aside and the buffer rebuilt from the log.
+const SNAPSHOT_VERSION: u32 = 2;
 const LOG_HEADER_LEN: u64 = 12;
 /// A record longer than this is damage, not an episode.
 const MAX_RECORD_LEN: u32 = 256 << 20;
@@ -54,11 +58,13 @@ pub struct Recovery {
     pub snapshot_discarded: Option<String>,
 }
 
+/// A snapshot's content.
 #[derive(Serialize, Deserialize)]
-struct Snapshot {
+pub struct Snapshot {
     /// The log length this snapshot includes; records after it are replayed.
-    log_offset: u64,
-    state: BufferState,
+    pub log_offset: u64,
+    pub state: BufferState,
+    pub ledger: Ledger,
 }
 
 /// The buffer's files in one directory.
@@ -71,8 +77,9 @@ pub struct Store {
 }
 
 impl Store {
-    /// Opens (or creates) the store in `dir` and restores the buffer it holds.
-    pub fn open(dir: &Path) -> Result<(Self, TrajectoryBuffer, Recovery), StoreError> {
+    /// Opens (or creates) the store in `dir` and restores the buffer it holds, with the
+    /// ledger of its episodes (all of them durable).
+    pub fn open(dir: &Path) -> Result<(Self, TrajectoryBuffer, Ledger, Recovery), StoreError> {
         fs::create_dir_all(dir).map_err(io_error(dir, "cannot create data directory"))?;
         let mut recovery = Recovery::default();
         let snapshot_path = dir.join(SNAPSHOT_FILE);
@@ -100,12 +107,12 @@ impl Store {
         } else {
             None
         };
-        let (log_offset, state) = match snapshot {
+        let (log_offset, state, mut ledger) = match snapshot {
             Some(snapshot) => {
                 recovery.snapshot_episodes = snapshot.state.episodes_ingested;
-                (snapshot.log_offset, snapshot.state)
+                (snapshot.log_offset, snapshot.state, snapshot.ledger)
             }
-            None => (LOG_HEADER_LEN, BufferState::default()),
+            None => (LOG_HEADER_LEN, BufferState::default(), Ledger::default()),
         };
         let mut buffer = TrajectoryBuffer::from_state(state);
 
@@ -121,7 +128,7 @@ impl Store {
             .map_err(io_error(&log_path, "cannot read episode log"))?;
         if bytes.is_empty() {
             let mut header = LOG_MAGIC.to_vec();
-            header.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+            header.extend_from_slice(&LOG_VERSION.to_le_bytes());
             log.write_all(&header)
                 .and_then(|_| log.sync_all())
                 .map_err(io_error(&log_path, "cannot write episode log"))?;
@@ -139,6 +146,7 @@ impl Store {
 
         let (offset, damage) = for_each_record(&bytes, log_offset as usize, |episode| {
             buffer.update(&episode);
+            ledger.note(&episode.header);
             recovery.log_episodes += 1;
         });
         if let Some(reason) = damage {
@@ -161,6 +169,10 @@ impl Store {
         }
         log.seek(SeekFrom::End(0))
             .map_err(io_error(&log_path, "cannot seek in episode log"))?;
+        // What the log holds may still be in the page cache of a process that died.
+        log.sync_data()
+            .map_err(io_error(&log_path, "cannot fsync"))?;
+        ledger.mark_durable();
         let store = Self {
             dir: dir.to_owned(),
             log,
@@ -168,15 +180,12 @@ impl Store {
             synced_len: offset as u64,
             unsynced_records: 0,
         };
-        Ok((store, buffer, recovery))
+        Ok((store, buffer, ledger, recovery))
     }
 
     /// Appends one accepted episode, given as its postcard encoding. Durable after `sync`.
     pub fn append(&mut self, episode_postcard: &[u8]) -> Result<(), StoreError> {
-        let mut record = Vec::with_capacity(episode_postcard.len() + 8);
-        record.extend_from_slice(&(episode_postcard.len() as u32).to_le_bytes());
-        record.extend_from_slice(&crc32fast::hash(episode_postcard).to_le_bytes());
-        record.extend_from_slice(episode_postcard);
+        let record = framed::record(episode_postcard);
         self.log
             .write_all(&record)
             .map_err(io_error(&self.dir.join(LOG_FILE), "cannot append to"))?;
@@ -202,22 +211,29 @@ impl Store {
         Ok(())
     }
 
-    /// Writes a snapshot of `buffer` (which must hold exactly the logged episodes).
-    pub fn snapshot(&mut self, buffer: &TrajectoryBuffer) -> Result<(), StoreError> {
+    /// Writes a snapshot of `buffer` and its `ledger` (which must hold exactly the logged
+    /// episodes).
+    pub fn snapshot(
+        &mut self,
+        buffer: &TrajectoryBuffer,
+        ledger: &Ledger,
+    ) -> Result<(), StoreError> {
         self.sync()?;
         // Serialised from a borrow: the same bytes as `Snapshot`, without copying the state.
         #[derive(Serialize)]
         struct SnapshotRef<'a> {
             log_offset: u64,
             state: &'a BufferState,
+            ledger: &'a Ledger,
         }
         let body = postcard::to_stdvec(&SnapshotRef {
             log_offset: self.log_len,
             state: buffer.state(),
+            ledger,
         })
         .map_err(|e| StoreError(format!("cannot encode a snapshot: {e}")))?;
         let path = self.dir.join(SNAPSHOT_FILE);
-        framed::write(&path, SNAPSHOT_MAGIC, FORMAT_VERSION, &body)
+        framed::write(&path, SNAPSHOT_MAGIC, SNAPSHOT_VERSION, &body)
             .map_err(io_error(&path, "cannot write snapshot"))
     }
 }
@@ -230,9 +246,9 @@ fn check_log_header(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         )));
     }
     let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT_VERSION {
+    if version != LOG_VERSION {
         return Err(StoreError(format!(
-            "{} has format version {version}, this build reads {FORMAT_VERSION}: use the dtsil-buffer that wrote it",
+            "{} has format version {version}, this build reads {LOG_VERSION}: use the dtsil-buffer that wrote it",
             path.display()
         )));
     }
@@ -247,7 +263,7 @@ fn for_each_record(
     mut take: impl FnMut(Episode),
 ) -> (usize, Option<String>) {
     while offset < bytes.len() {
-        match read_record(&bytes[offset..]) {
+        match decode_record(&bytes[offset..]) {
             Ok((episode, used)) => {
                 take(episode);
                 offset += used;
@@ -279,31 +295,12 @@ pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, StoreError> {
     Ok(episodes)
 }
 
-/// One record: (episode, bytes used), or why the bytes are not a whole, intact record.
-fn read_record(bytes: &[u8]) -> Result<(Episode, usize), String> {
-    if bytes.len() < 8 {
-        return Err(format!("torn record header ({} bytes)", bytes.len()));
-    }
-    let len = u32::from_le_bytes(bytes[..4].try_into().expect("4 bytes"));
-    let crc = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes"));
-    if len > MAX_RECORD_LEN {
-        return Err(format!("implausible record length {len}"));
-    }
-    let end = 8 + len as usize;
-    if bytes.len() < end {
-        return Err(format!(
-            "torn record ({} of {} bytes)",
-            bytes.len() - 8,
-            len
-        ));
-    }
-    let body = &bytes[8..end];
-    if crc32fast::hash(body) != crc {
-        return Err("record checksum mismatch".into());
-    }
+/// One log record: (episode, bytes used), or why the bytes are not a whole, intact record.
+pub fn decode_record(bytes: &[u8]) -> Result<(Episode, usize), String> {
+    let (body, used) = framed::split_record(bytes, MAX_RECORD_LEN)?;
     let episode: Episode =
         postcard::from_bytes(body).map_err(|e| format!("undecodable record ({e})"))?;
-    Ok((episode, end))
+    Ok((episode, used))
 }
 
 /// Why a snapshot was not read: damage (the log can stand in for it) or a file that could
@@ -314,17 +311,26 @@ enum SnapshotError {
 }
 
 fn read_snapshot(path: &Path) -> Result<Snapshot, SnapshotError> {
-    let body = framed::read(path, SNAPSHOT_MAGIC, FORMAT_VERSION).map_err(|e| match e {
+    let body = framed::read(path, SNAPSHOT_MAGIC, SNAPSHOT_VERSION).map_err(|e| match e {
         FrameError::Io(e) => SnapshotError::Store(io_error(path, "cannot read snapshot")(e)),
         FrameError::Damaged(why) => SnapshotError::Damaged(why),
     })?;
-    postcard::from_bytes(&body).map_err(|_| SnapshotError::Damaged("undecodable".into()))
+    decode_snapshot(&body).map_err(SnapshotError::Damaged)
+}
+
+/// A snapshot from the body of its file: decoded, and its state checked (a state that
+/// passed the checksum but not [`BufferState::check`] is damage too).
+pub fn decode_snapshot(body: &[u8]) -> Result<Snapshot, String> {
+    let snapshot: Snapshot = postcard::from_bytes(body).map_err(|_| "undecodable".to_owned())?;
+    snapshot.state.check()?;
+    Ok(snapshot)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::buffer::tests::episode;
+    use std::collections::BTreeMap;
 
     fn temp_dir(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("dtsil-store-{name}-{}", std::process::id()));
@@ -340,13 +346,13 @@ mod tests {
     #[test]
     fn restores_snapshot_plus_log_tail() {
         let dir = temp_dir("restore");
-        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        let (mut store, mut buffer, _, _) = Store::open(&dir).unwrap();
         append(&mut store, &mut buffer, &episode(0, &[(1, 0.0), (2, 1.0)]));
-        store.snapshot(&buffer).unwrap();
+        store.snapshot(&buffer, &Ledger::default()).unwrap();
         append(&mut store, &mut buffer, &episode(0, &[(2, 0.0), (3, 5.0)]));
         store.sync().unwrap();
         drop(store);
-        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        let (_, restored, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(recovery.snapshot_episodes, 1);
         assert_eq!(recovery.log_episodes, 1);
         assert_eq!(restored.state(), buffer.state());
@@ -354,9 +360,39 @@ mod tests {
     }
 
     #[test]
+    fn the_ledger_comes_back_from_snapshot_and_log_and_is_durable() {
+        let dir = temp_dir("ledger");
+        let (mut store, mut buffer, mut ledger, _) = Store::open(&dir).unwrap();
+        let numbered = |actor, env, n, x| {
+            let mut ep = episode(0, &[(x, 0.0)]);
+            ep.header.actor = actor;
+            ep.header.env = env;
+            ep.header.episode = n;
+            ep
+        };
+        for ep in [numbered(0, 0, 0, 1), numbered(0, 1, 0, 2)] {
+            append(&mut store, &mut buffer, &ep);
+            ledger.note(&ep.header);
+        }
+        store.snapshot(&buffer, &ledger).unwrap();
+        for ep in [numbered(0, 0, 1, 3), numbered(1, 0, 0, 4)] {
+            append(&mut store, &mut buffer, &ep);
+            ledger.note(&ep.header);
+        }
+        drop(store);
+        let (_, _, restored, recovery) = Store::open(&dir).unwrap();
+        assert_eq!((recovery.snapshot_episodes, recovery.log_episodes), (2, 2));
+        let view = restored.of_actor(0, 1);
+        assert_eq!(view.ingested, BTreeMap::from([(0, 2), (1, 1)]));
+        assert_eq!(view.durable, view.ingested);
+        assert_eq!(restored.of_actor(1, 1).durable, BTreeMap::from([(0, 1)]));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn cuts_a_torn_tail_and_keeps_it_aside() {
         let dir = temp_dir("torn");
-        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        let (mut store, mut buffer, _, _) = Store::open(&dir).unwrap();
         append(&mut store, &mut buffer, &episode(0, &[(1, 0.0)]));
         append(&mut store, &mut buffer, &episode(0, &[(2, 0.0)]));
         store.sync().unwrap();
@@ -369,7 +405,7 @@ mod tests {
             .unwrap()
             .set_len(len - 3)
             .unwrap();
-        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        let (_, restored, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(restored.episodes_ingested(), 1);
         assert!(recovery.cut_reason.unwrap().contains("torn"));
         assert_eq!(
@@ -377,7 +413,7 @@ mod tests {
             recovery.cut_bytes
         );
         // The cut is permanent: the next start finds a clean log.
-        let (_, again, recovery) = Store::open(&dir).unwrap();
+        let (_, again, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(again.episodes_ingested(), 1);
         assert_eq!(recovery.cut_bytes, 0);
         fs::remove_dir_all(&dir).unwrap();
@@ -386,9 +422,9 @@ mod tests {
     #[test]
     fn a_corrupt_snapshot_is_set_aside_and_the_log_rebuilds_the_buffer() {
         let dir = temp_dir("corrupt");
-        let (mut store, mut buffer, _) = Store::open(&dir).unwrap();
+        let (mut store, mut buffer, _, _) = Store::open(&dir).unwrap();
         append(&mut store, &mut buffer, &episode(0, &[(1, 0.0), (2, 1.0)]));
-        store.snapshot(&buffer).unwrap();
+        store.snapshot(&buffer, &Ledger::default()).unwrap();
         append(&mut store, &mut buffer, &episode(0, &[(2, 0.0), (3, 5.0)]));
         store.sync().unwrap();
         drop(store);
@@ -397,7 +433,7 @@ mod tests {
         let last = bytes.len() - 1;
         bytes[last] ^= 0xff;
         fs::write(&snap, bytes).unwrap();
-        let (_, restored, recovery) = Store::open(&dir).unwrap();
+        let (_, restored, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(restored.state(), buffer.state());
         assert_eq!(recovery.log_episodes, 2);
         assert_eq!(

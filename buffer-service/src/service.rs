@@ -18,8 +18,10 @@ const PROGRESS_EVERY: Duration = Duration::from_secs(30);
 
 /// Runs the service of `run` on the data in `data_dir` until a termination signal.
 pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), String> {
-    let (mut store, buffer, recovery) = Store::open(data_dir).map_err(|e| e.to_string())?;
+    let (mut store, buffer, ledger, recovery) = Store::open(data_dir).map_err(|e| e.to_string())?;
     let mut core = BufferCore::new(buffer, config);
+    core.ledger = ledger;
+    core.incarnation = protocol::run::incarnation();
     tracing::info!(
         "restored {} episodes ({} from the snapshot, {} from the log), {} entries, from {}",
         core.buffer.episodes_ingested(),
@@ -99,10 +101,14 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
         if store.unsynced() > 0 && last_sync.elapsed() >= fsync_interval {
             store.sync().map_err(|e| e.to_string())?;
             core.unsynced = 0;
+            core.ledger.mark_durable();
             last_sync = Instant::now();
         }
         if snapshot_due && last_snapshot.elapsed() >= snapshot_interval {
-            store.snapshot(&core.buffer).map_err(|e| e.to_string())?;
+            store
+                .snapshot(&core.buffer, &core.ledger)
+                .map_err(|e| e.to_string())?;
+            core.ledger.mark_durable();
             last_snapshot = Instant::now();
             snapshot_due = false;
         }
@@ -119,7 +125,9 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
             last_progress = Instant::now();
         }
     }
-    store.snapshot(&core.buffer).map_err(|e| e.to_string())?;
+    store
+        .snapshot(&core.buffer, &core.ledger)
+        .map_err(|e| e.to_string())?;
     tracing::info!(
         "stopped; {} episodes held durably in {}",
         core.buffer.episodes_ingested(),
@@ -129,10 +137,14 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 }
 
 /// Takes one message off the episode service: rejected (and counted) unless it decodes,
-/// has this protocol's version and passes the checks; logged before it changes the buffer.
+/// has this protocol's version, passes the checks and is not in the buffer already; logged
+/// before it changes the buffer.
 fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), String> {
     let episode = match codec::decode::<Episode>(bytes).and_then(|ep| {
         core.check(&ep)?;
+        if core.ledger.has(&ep.header) {
+            return Err(protocol::Rejection::Duplicate);
+        }
         Ok(ep)
     }) {
         Ok(ep) => ep,
@@ -157,6 +169,7 @@ fn ingest(
 ) -> Result<(), String> {
     store.append(body).map_err(|e| e.to_string())?;
     core.buffer.update(episode);
+    core.ledger.note(&episode.header);
     core.unsynced = store.unsynced();
     Ok(())
 }

@@ -91,7 +91,12 @@ fn read(path: &Path) -> Result<LearnerState, String> {
         }
         FrameError::Damaged(why) => corrupt(&why),
     })?;
-    postcard::from_bytes(&body).map_err(|_| corrupt("undecodable"))
+    decode(&body).map_err(|why| corrupt(&why))
+}
+
+/// A checkpoint from the body of its file.
+pub fn decode(body: &[u8]) -> Result<LearnerState, String> {
+    postcard::from_bytes(body).map_err(|_| "undecodable".to_owned())
 }
 
 #[cfg(test)]

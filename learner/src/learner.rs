@@ -25,6 +25,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 const IPC_TIMEOUT: Duration = Duration::from_secs(60);
+/// Async mode: how long a request to the buffer may take before the learner goes on without
+/// it (SL batches left out, the last statistics reported) until the next update.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 pub const METRICS_FILE: &str = "metrics.jsonl";
 
@@ -48,6 +51,14 @@ pub struct Learner<'a> {
     started: Instant,
     steps_at_start: Option<u64>,
     rejected_rollouts: u64,
+    /// This start of the learner, sent with its weights (versions restart from a checkpoint).
+    incarnation: u64,
+    /// Async mode: since when the buffer service has not answered.
+    buffer_away_since: Option<Instant>,
+    /// The last statistics the buffer gave.
+    last_stats: Stats,
+    /// When the update in progress started.
+    update_started: Instant,
     /// PPO+SIL's replay of past steps (`algo = "ppo-sil"` only).
     sil: Option<SilReplay>,
 }
@@ -160,6 +171,10 @@ pub fn run_learner(
         started: Instant::now(),
         steps_at_start: None,
         rejected_rollouts: 0,
+        incarnation: protocol::run::incarnation(),
+        buffer_away_since: None,
+        update_started: Instant::now(),
+        last_stats: Stats::default(),
         sil,
         config,
     };
@@ -286,6 +301,7 @@ impl Learner<'_> {
         self.weights
             .publish(&Weights {
                 version: self.state.updates,
+                incarnation: self.incarnation,
                 bytes: self.trainer.weights(),
             })
             .map_err(|e| e.to_string())
@@ -297,10 +313,52 @@ impl Learner<'_> {
             .map_err(|e| e.to_string())
     }
 
+    /// Async mode asks once per update while the buffer service is away (killed,
+    /// restarting) and goes on without its answer (`None`); sync mode waits for it.
+    fn ask_unless_away(
+        &mut self,
+        request: &BufferRequest,
+    ) -> Result<Option<BufferResponse>, String> {
+        if self.config.run.sync {
+            return self.ask(request).map(Some);
+        }
+        if self
+            .buffer_away_since
+            .is_some_and(|t| t > self.update_started)
+        {
+            return Ok(None);
+        }
+        match self.buffer.request(request, ANSWER_TIMEOUT) {
+            Ok(answer) => {
+                if let Some(since) = self.buffer_away_since.take() {
+                    tracing::info!(
+                        "the buffer service is back after {:.1} s",
+                        since.elapsed().as_secs_f64()
+                    );
+                }
+                Ok(Some(answer))
+            }
+            Err(protocol::IpcError::Terminated) => Err(protocol::IpcError::Terminated.to_string()),
+            Err(e) => {
+                if self.buffer_away_since.is_none() {
+                    tracing::warn!(
+                        "the buffer service does not answer ({e}): updating without SL batches until it is back"
+                    );
+                }
+                self.buffer_away_since = Some(Instant::now());
+                Ok(None)
+            }
+        }
+    }
+
     fn buffer_stats(&mut self) -> Result<Stats, String> {
-        match self.ask(&BufferRequest::Stats)? {
-            BufferResponse::Stats(s) => Ok(s),
-            other => Err(format!(
+        match self.ask_unless_away(&BufferRequest::Stats)? {
+            Some(BufferResponse::Stats(s)) => {
+                self.last_stats = s.clone();
+                Ok(s)
+            }
+            None => Ok(self.last_stats.clone()),
+            Some(other) => Err(format!(
                 "the buffer answered a stats request with {other:?}"
             )),
         }
@@ -325,14 +383,15 @@ impl Learner<'_> {
             lookahead: d.delta_t as u32,
             align: step,
         };
-        match self.ask(&request)? {
-            BufferResponse::SlBatch(windows) if windows.is_empty() => Ok(None),
-            BufferResponse::SlBatch(windows) => Ok(Some(batch::sl_batch(
+        match self.ask_unless_away(&request)? {
+            None => Ok(None),
+            Some(BufferResponse::SlBatch(windows)) if windows.is_empty() => Ok(None),
+            Some(BufferResponse::SlBatch(windows)) => Ok(Some(batch::sl_batch(
                 &windows,
                 self.env.as_ref(),
                 &self.layout,
             ))),
-            other => Err(format!("the buffer answered an SL request with {other:?}")),
+            Some(other) => Err(format!("the buffer answered an SL request with {other:?}")),
         }
     }
 
@@ -360,6 +419,7 @@ impl Learner<'_> {
     /// weights go out.
     fn update(&mut self, mut batch: Vec<Queued>) -> Result<(), String> {
         let update_started = Instant::now();
+        self.update_started = update_started;
         // An env whose whole round came after its demo was complete has nothing for PPO.
         batch.retain(|q| !q.segment.is_empty());
         let ppo = self.config.ppo.clone();
@@ -479,6 +539,8 @@ impl Learner<'_> {
             "segments": batch.len(),
             "steps_trained": steps,
             "rollouts_rejected": self.rejected_rollouts,
+            // The buffer did not answer during this update: no SL, statistics of before.
+            "buffer_away": self.buffer_away_since.is_some_and(|t| t > update_started),
             "update_s": update_started.elapsed().as_secs_f64(),
         });
         self.metrics.write(&line)?;

@@ -1,16 +1,25 @@
 //! One run on one host: the buffer service, the learner and N actors as child processes on
-//! the run's own iceoryx2 prefix, a one-line progress display, a clean stop of everything
-//! (Ctrl-C, step budget, target return, or a process that died), a summary.
+//! the run's own iceoryx2 prefix, a one-line progress display, restarts of processes that
+//! die (a process that keeps dying stops the run), a clean stop of everything (Ctrl-C, step
+//! budget, target return), a summary.
+//!
+//! A restarted actor keeps its id; a restarted learner resumes from the run's checkpoint; a
+//! restarted buffer service restores its snapshot and log. A run folder that already holds
+//! a checkpoint and a buffer is continued the same way.
 
 use protocol::config::ExperimentConfig;
 use protocol::services::{self, Endpoint};
 use protocol::{BufferRequest, BufferResponse, RunId, Stats};
 use serde_json::{Value, json};
+use std::collections::VecDeque;
 use std::fs;
 use std::io::{IsTerminal, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// A process that dies `run.max_deaths_per_minute` times within this stops the run.
+const CRASH_WINDOW: Duration = Duration::from_secs(60);
 
 /// What to run.
 pub struct Plan {
@@ -22,9 +31,31 @@ pub struct Plan {
     pub bin_dir: PathBuf,
 }
 
+/// What a member process is; its command line follows from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Buffer,
+    Learner,
+    Actor(usize),
+}
+
+impl Role {
+    fn name(self) -> String {
+        match self {
+            Role::Buffer => "buffer".into(),
+            Role::Learner => "learner".into(),
+            Role::Actor(i) => format!("actor-{i}"),
+        }
+    }
+}
+
 struct Member {
+    role: Role,
     name: String,
     child: Child,
+    /// When it died, within the last [`CRASH_WINDOW`].
+    deaths: VecDeque<Instant>,
+    restarts: u64,
 }
 
 /// Why the run ended.
@@ -43,56 +74,19 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
     let text = toml_text(&plan.config)?;
     fs::write(&config_path, text)
         .map_err(|e| format!("cannot write {}: {e}", config_path.display()))?;
-    let config_arg = config_path.to_string_lossy().into_owned();
-    let run = plan.run.as_str().to_owned();
-
     let mut members = Vec::new();
     let result = (|| {
-        let data = dir.join("buffer").to_string_lossy().into_owned();
-        members.push(spawn(
-            plan,
-            "buffer",
-            "dtsil-buffer",
-            &[
-                "serve",
-                "--run",
-                &run,
-                "--config",
-                &config_arg,
-                "--data-dir",
-                &data,
-            ],
-        )?);
-        let run_dir = dir.to_string_lossy().into_owned();
-        members.push(spawn(
-            plan,
-            "learner",
-            "dtsil-learner",
-            &[
-                "--run",
-                &run,
-                "--config",
-                &config_arg,
-                "--run-dir",
-                &run_dir,
-            ],
-        )?);
-        for i in 0..plan.config.actors.count {
-            let id = i.to_string();
-            members.push(spawn(
-                plan,
-                &format!("actor-{i}"),
-                "dtsil-actor",
-                &[
-                    "run",
-                    "--run",
-                    &run,
-                    "--config",
-                    &config_arg,
-                    "--actor-id",
-                    &id,
-                ],
-            )?);
+        let roles = [Role::Buffer, Role::Learner]
+            .into_iter()
+            .chain((0..plan.config.actors.count).map(Role::Actor));
+        for role in roles {
+            members.push(Member {
+                role,
+                name: role.name(),
+                child: launch(plan, role)?,
+                deaths: VecDeque::new(),
+                restarts: 0,
+            });
         }
         watch(plan, &mut members)
     })();
@@ -108,7 +102,7 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
     // The learner may have finished more updates while the actors stopped.
     read_updates(&plan.run_dir, &mut progress);
     let _ = services::clean_up_run(&plan.run);
-    let summary = summarize(plan, end, &progress, final_stats.as_ref());
+    let summary = summarize(plan, end, &progress, final_stats.as_ref(), &members);
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, format!("{:#}\n", summary))
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
@@ -120,13 +114,64 @@ fn toml_text(config: &ExperimentConfig) -> Result<String, String> {
     toml::to_string(config).map_err(|e| format!("cannot write the effective config: {e}"))
 }
 
-fn spawn(plan: &Plan, name: &str, bin: &str, args: &[&str]) -> Result<Member, String> {
-    let log_path = plan.run_dir.join(format!("{name}.log"));
-    let log = fs::File::create(&log_path)
-        .map_err(|e| format!("cannot create {}: {e}", log_path.display()))?;
+/// Starts the process of `role`, its stderr appended to `<name>.log` in the run folder. The
+/// learner resumes from the run's checkpoint when there is one.
+fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
+    let dir = &plan.run_dir;
+    let run = plan.run.as_str().to_owned();
+    let config = dir.join("config.toml").to_string_lossy().into_owned();
+    let common = ["--run".to_owned(), run, "--config".to_owned(), config];
+    let (bin, args): (&str, Vec<String>) = match role {
+        Role::Buffer => (
+            "dtsil-buffer",
+            [
+                vec!["serve".to_owned()],
+                common.to_vec(),
+                vec![
+                    "--data-dir".to_owned(),
+                    dir.join("buffer").to_string_lossy().into_owned(),
+                ],
+            ]
+            .concat(),
+        ),
+        Role::Learner => {
+            let mut args = common.to_vec();
+            args.extend(["--run-dir".to_owned(), dir.to_string_lossy().into_owned()]);
+            let checkpoint = dir.join(crate::learner::CHECKPOINT_FILE);
+            if checkpoint.exists() || crate::checkpoint::previous(&checkpoint).exists() {
+                args.extend([
+                    "--resume".to_owned(),
+                    checkpoint.to_string_lossy().into_owned(),
+                ]);
+            }
+            ("dtsil-learner", args)
+        }
+        Role::Actor(i) => (
+            "dtsil-actor",
+            [
+                vec!["run".to_owned()],
+                common.to_vec(),
+                vec![
+                    "--actor-id".to_owned(),
+                    i.to_string(),
+                    "--outbox".to_owned(),
+                    dir.join(format!("actor-{i}.outbox"))
+                        .to_string_lossy()
+                        .into_owned(),
+                ],
+            ]
+            .concat(),
+        ),
+    };
+    let log_path = dir.join(format!("{}.log", role.name()));
+    let log = fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| format!("cannot open {}: {e}", log_path.display()))?;
     let path = plan.bin_dir.join(bin);
-    let child = Command::new(&path)
-        .args(args)
+    Command::new(&path)
+        .args(&args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(log)
@@ -136,11 +181,7 @@ fn spawn(plan: &Plan, name: &str, bin: &str, args: &[&str]) -> Result<Member, St
                 "cannot start {}: {e} (build the binaries with `cargo build --release`)",
                 path.display()
             )
-        })?;
-    Ok(Member {
-        name: name.to_owned(),
-        child,
-    })
+        })
 }
 
 /// What the supervisor saw while the run went on.
@@ -153,6 +194,10 @@ struct Progress {
     updates: u64,
     metrics_offset: u64,
     wall_s: f64,
+    /// Env steps the buffer held when the supervisor first asked (a continued run's).
+    steps_at_start: Option<u64>,
+    /// Restarts of all members so far.
+    restarts: u64,
 }
 
 fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String> {
@@ -168,25 +213,16 @@ fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String>
             return Ok((End::Interrupted, progress));
         }
         for m in members.iter_mut() {
-            if let Some(status) = m.child.try_wait().map_err(|e| e.to_string())? {
-                let log = plan.run_dir.join(format!("{}.log", m.name));
-                let last = fs::read_to_string(&log)
-                    .ok()
-                    .and_then(|t| t.lines().last().map(str::to_owned))
-                    .unwrap_or_default();
-                return Err(format!(
-                    "{} exited ({status}): {last} (see {})",
-                    m.name,
-                    log.display()
-                ));
-            }
+            restart_if_dead(plan, m)?;
         }
+        progress.restarts = members.iter().map(|m| m.restarts).sum();
         let Ok(BufferResponse::Stats(stats)) =
             client.request(&BufferRequest::Stats, Duration::from_secs(5))
         else {
             continue;
         };
         progress.wall_s = started.elapsed().as_secs_f64();
+        progress.steps_at_start.get_or_insert(stats.steps);
         if let Some(best) = stats.best
             && progress.best.is_none_or(|b| best.ret > b)
         {
@@ -222,10 +258,55 @@ fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String>
     }
 }
 
+/// Restarts `m` if it has exited; an error once it has died `run.max_deaths_per_minute`
+/// times within [`CRASH_WINDOW`].
+fn restart_if_dead(plan: &Plan, m: &mut Member) -> Result<(), String> {
+    let Some(status) = m.child.try_wait().map_err(|e| e.to_string())? else {
+        return Ok(());
+    };
+    let log = plan.run_dir.join(format!("{}.log", m.name));
+    let last = fs::read_to_string(&log)
+        .ok()
+        .and_then(|t| t.lines().last().map(str::to_owned))
+        .unwrap_or_default();
+    let now = Instant::now();
+    m.deaths.push_back(now);
+    while m
+        .deaths
+        .front()
+        .is_some_and(|&t| now.duration_since(t) > CRASH_WINDOW)
+    {
+        m.deaths.pop_front();
+    }
+    // A sync run repeats exactly only if no process starts over: a death ends it.
+    if plan.config.run.sync {
+        return Err(format!(
+            "{} exited ({status}): {last} (see {}); sync runs are not restarted",
+            m.name,
+            log.display()
+        ));
+    }
+    if m.deaths.len() >= plan.config.run.max_deaths_per_minute {
+        return Err(format!(
+            "{} exited {} times within {}s, last ({status}): {last} (see {}); the run is stopped",
+            m.name,
+            m.deaths.len(),
+            CRASH_WINDOW.as_secs(),
+            log.display()
+        ));
+    }
+    tracing::warn!("{} exited ({status}): {last}; restarting it", m.name);
+    // What a process killed hard left in shared memory is removed by iceoryx2 when the new
+    // one creates its node and opens its services.
+    m.child = launch(plan, m.role)?;
+    m.restarts += 1;
+    Ok(())
+}
+
 /// The one-line progress display; the baselines follow no demonstrations, so theirs has no
 /// imitation probability.
 fn progress_line(s: &Stats, p: &Progress, imitates: bool) -> String {
-    let rate = s.steps as f64 / p.wall_s.max(1e-9);
+    let rate = s.steps.saturating_sub(p.steps_at_start.unwrap_or(0)) as f64 / p.wall_s.max(1e-9);
     let mut line = format!(
         "steps {} ({:.0}/s) | best {} | avg40 {} | distinct {} | updates {}",
         s.steps,
@@ -238,6 +319,9 @@ fn progress_line(s: &Stats, p: &Progress, imitates: bool) -> String {
     );
     if imitates {
         line.push_str(&format!(" | imitate p {:.2}", s.imitation_probability));
+    }
+    if p.restarts > 0 {
+        line.push_str(&format!(" | restarts {}", p.restarts));
     }
     line
 }
@@ -319,12 +403,23 @@ fn stop_all_and_read(plan: &Plan, members: &mut [Member], progress: &Progress) -
     stats.or_else(|| progress.stats.clone())
 }
 
-fn summarize(plan: &Plan, end: End, p: &Progress, stats: Option<&Stats>) -> Value {
+fn summarize(
+    plan: &Plan,
+    end: End,
+    p: &Progress,
+    stats: Option<&Stats>,
+    members: &[Member],
+) -> Value {
     let steps = stats.map_or(0, |s| s.steps);
+    let restarts: serde_json::Map<String, Value> = members
+        .iter()
+        .map(|m| (m.name.clone(), m.restarts.into()))
+        .collect();
     json!({
         "env_steps": steps,
         "wall_s": p.wall_s,
-        "env_steps_per_s": steps as f64 / p.wall_s.max(1e-9),
+        "env_steps_at_start": p.steps_at_start,
+        "env_steps_per_s": steps.saturating_sub(p.steps_at_start.unwrap_or(0)) as f64 / p.wall_s.max(1e-9),
         "best_return": stats.and_then(|s| s.best.map(|b| b.ret)),
         "steps_to_best": p.steps_to_best,
         "wall_s_to_best": p.wall_to_best,
@@ -332,7 +427,10 @@ fn summarize(plan: &Plan, end: End, p: &Progress, stats: Option<&Stats>) -> Valu
         "imitation_success_last40": stats.and_then(|s| s.imitation_success_last40),
         "distinct_embeddings": stats.map(|s| s.entries),
         "episodes": stats.map(|s| s.episodes),
+        // Messages the buffer dropped, by reason (duplicates: resends after restarts).
+        "rejected": stats.map(|s| s.rejected.clone()),
         "updates": p.updates,
+        "restarts": restarts,
         "ended_by": match end { End::Budget => "step budget", End::Target => "target return", End::Interrupted => "interrupt" },
         "seed": plan.config.run.seed,
         "actors": plan.config.actors.count,

@@ -36,4 +36,4 @@ pub use config::{Head, PolicyConfig};
 pub use error::PolicyError;
 pub use inference::{Inference, StepOutput};
 pub use train::Trainer;
-pub use weights::{CHECKPOINT_MAGIC, WEIGHTS_FORMAT_VERSION, WEIGHTS_MAGIC};
+pub use weights::{CHECKPOINT_MAGIC, WEIGHTS_FORMAT_VERSION, WEIGHTS_MAGIC, decode_weights};

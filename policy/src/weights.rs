@@ -214,7 +214,7 @@ pub(crate) fn encode_weights(config: &PolicyConfig, values: &[Vec<f32>]) -> Vec<
 }
 
 /// Decodes weights written by [`encode_weights`].
-pub(crate) fn decode_weights(bytes: &[u8]) -> Result<(PolicyConfig, Vec<Vec<f32>>), PolicyError> {
+pub fn decode_weights(bytes: &[u8]) -> Result<(PolicyConfig, Vec<Vec<f32>>), PolicyError> {
     let mut r = Reader::open(bytes, WEIGHTS_MAGIC, "weights")?;
     let config = r.config()?;
     let values = r.tensors(&config, "weights")?;

@@ -31,6 +31,9 @@ pub struct RunConfig {
     pub sync: bool,
     /// The method: DTSIL or one of the paper's baselines (§4.2).
     pub algo: Algo,
+    /// A process of the run (buffer, learner, an actor) that dies this many times within a
+    /// minute stops the run instead of being restarted again.
+    pub max_deaths_per_minute: usize,
 }
 
 impl Default for RunConfig {
@@ -41,6 +44,7 @@ impl Default for RunConfig {
             stop_avg_return: None,
             sync: false,
             algo: Algo::Dtsil,
+            max_deaths_per_minute: 5,
         }
     }
 }
@@ -154,6 +158,9 @@ pub struct ActorsConfig {
     /// on before it waits for newer weights (bounded staleness; keeps the policy lag small
     /// and leaves the CPU to the learner instead of acting steps nobody learns from).
     pub max_rounds_ahead: usize,
+    /// Finished episodes an actor keeps until the buffer service has them on disk; while
+    /// the buffer is away and this many wait, the actor waits too.
+    pub outbox_episodes: usize,
 }
 
 impl Default for ActorsConfig {
@@ -163,6 +170,7 @@ impl Default for ActorsConfig {
             envs: 16,
             rollout_len: 32,
             max_rounds_ahead: 1,
+            outbox_episodes: 1024,
         }
     }
 }
@@ -365,6 +373,8 @@ impl ExperimentConfig {
             ("actors.count", self.actors.count),
             ("actors.envs", self.actors.envs),
             ("actors.rollout_len", self.actors.rollout_len),
+            ("actors.outbox_episodes", self.actors.outbox_episodes),
+            ("run.max_deaths_per_minute", self.run.max_deaths_per_minute),
             ("dtsil.delta_t", self.dtsil.delta_t),
             ("dtsil.demo_len", self.dtsil.demo_len),
             ("dtsil.sl_batch", self.dtsil.sl_batch),

@@ -122,16 +122,19 @@ pub enum Rejection {
     TooLong,
     /// Discrete and continuous actions mixed in one episode.
     MixedActions,
+    /// An episode the buffer has already ingested (a resend after a restart).
+    Duplicate,
 }
 
 impl Rejection {
-    pub const ALL: [Rejection; 6] = [
+    pub const ALL: [Rejection; 7] = [
         Rejection::Undecodable,
         Rejection::WrongVersion,
         Rejection::WrongEmbeddingDim,
         Rejection::NonFinite,
         Rejection::TooLong,
         Rejection::MixedActions,
+        Rejection::Duplicate,
     ];
 
     pub fn name(self) -> &'static str {
@@ -142,6 +145,7 @@ impl Rejection {
             Rejection::NonFinite => "non_finite",
             Rejection::TooLong => "too_long",
             Rejection::MixedActions => "mixed_actions",
+            Rejection::Duplicate => "duplicate",
         }
     }
 }

@@ -1,7 +1,12 @@
-//! Whole-file records that must survive crashes and reveal damage (buffer snapshots, learner
-//! checkpoints): `MAGIC` (8 bytes), format version (u32), CRC32 of the body (u32), body
-//! length (u64), body. Written to a temporary file, fsync'd and renamed, so a crash leaves
-//! the old file or the new one, never half of one.
+//! Files that must survive crashes and reveal damage.
+//!
+//! Whole files (buffer snapshots, learner checkpoints): `MAGIC` (8 bytes), format version
+//! (u32), CRC32 of the body (u32), body length (u64), body. Written to a temporary file,
+//! fsync'd and renamed, so a crash leaves the old file or the new one, never half of one.
+//!
+//! Records of append-only files (the buffer's episode log, an actor's outbox): body length
+//! (u32), CRC32 of the body (u32), body; a crash while appending leaves a torn last record,
+//! found and cut when the file is read.
 
 use std::fs;
 use std::io::Write;
@@ -36,6 +41,41 @@ pub fn write(path: &Path, magic: &[u8; 8], version: u32, body: &[u8]) -> std::io
     Ok(())
 }
 
+/// One record of an append-only file.
+pub fn record(body: &[u8]) -> Vec<u8> {
+    let mut record = Vec::with_capacity(body.len() + 8);
+    record.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    record.extend_from_slice(&crc32fast::hash(body).to_le_bytes());
+    record.extend_from_slice(body);
+    record
+}
+
+/// The first record of `bytes`: (its body, bytes used), or why the bytes do not start with a
+/// whole, intact record. A length above `max_len` is damage, not a record.
+pub fn split_record(bytes: &[u8], max_len: u32) -> Result<(&[u8], usize), String> {
+    if bytes.len() < 8 {
+        return Err(format!("torn record header ({} bytes)", bytes.len()));
+    }
+    let len = u32::from_le_bytes(bytes[..4].try_into().expect("4 bytes"));
+    let crc = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes"));
+    if len > max_len {
+        return Err(format!("implausible record length {len}"));
+    }
+    let end = 8 + len as usize;
+    if bytes.len() < end {
+        return Err(format!(
+            "torn record ({} of {} bytes)",
+            bytes.len() - 8,
+            len
+        ));
+    }
+    let body = &bytes[8..end];
+    if crc32fast::hash(body) != crc {
+        return Err("record checksum mismatch".into());
+    }
+    Ok((body, end))
+}
+
 /// Why a framed file could not be read.
 #[derive(Debug)]
 pub enum FrameError {
@@ -47,6 +87,11 @@ pub enum FrameError {
 /// Reads the body of a framed file, checking magic, version, length and checksum.
 pub fn read(path: &Path, magic: &[u8; 8], version: u32) -> Result<Vec<u8>, FrameError> {
     let bytes = fs::read(path).map_err(FrameError::Io)?;
+    parse(&bytes, magic, version).map(<[u8]>::to_vec)
+}
+
+/// The body of a framed file's bytes, checking magic, version, length and checksum.
+pub fn parse<'a>(bytes: &'a [u8], magic: &[u8; 8], version: u32) -> Result<&'a [u8], FrameError> {
     let damaged = |why: &str| FrameError::Damaged(why.to_owned());
     if bytes.len() < HEADER_LEN || &bytes[..8] != magic {
         return Err(damaged("bad header"));
@@ -66,7 +111,7 @@ pub fn read(path: &Path, magic: &[u8; 8], version: u32) -> Result<Vec<u8>, Frame
     if crc32fast::hash(body) != crc {
         return Err(damaged("checksum mismatch"));
     }
-    Ok(body.to_vec())
+    Ok(body)
 }
 
 #[cfg(test)]

@@ -19,7 +19,7 @@ pub use codec::PROTOCOL_VERSION;
 pub use embedding::{Embedding, MAX_EMBEDDING_DIM};
 pub use episode::{Action, DemoMode, Episode, EpisodeHeader, Rejection, Step};
 pub use messages::{
-    Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,
+    ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,
 };
 pub use rollout::{Rollout, RolloutSegment, Weights};
 pub use run::RunId;

@@ -34,6 +34,9 @@ pub enum BufferRequest {
     /// Sync mode: ingest every held-back episode of rounds ≤ `round`, in (actor, env,
     /// episode) order. Sent by the learner once it has every actor's segments of `round`.
     Commit { round: u64 },
+    /// Where actor `actor`'s episodes stand: how far each of its envs is ingested and how
+    /// far it is on disk. An actor forgets an episode once it is durable.
+    Ledger { actor: u32 },
 }
 
 /// The answer to a [`BufferRequest`], same variant order.
@@ -50,8 +53,21 @@ pub enum BufferResponse {
     Received(u64),
     /// Episodes ingested by the commit.
     Committed(u64),
+    Ledger(ActorLedger),
     /// The request could not be decoded or served; says why.
     Error(String),
+}
+
+/// How far one actor's episodes have come, per env: `ingested[env]` episodes (numbered from
+/// 0) are in the buffer, the first `durable[env]` of them fsync'd to its log. Envs the
+/// buffer has no episode of are left out (0).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct ActorLedger {
+    /// Differs between two starts of the buffer service: an actor resends what is not
+    /// durable when it changes, since the old service may have died with it queued.
+    pub incarnation: u64,
+    pub ingested: BTreeMap<u32, u64>,
+    pub durable: BTreeMap<u32, u64>,
 }
 
 /// A demonstration g = {e_0, …, e_|g|} sampled by Alg. 3.

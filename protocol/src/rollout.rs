@@ -61,5 +61,8 @@ pub struct Rollout {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
     pub version: u64,
+    /// Differs between two starts of the learner: a learner restarted from a checkpoint
+    /// counts its versions again from the checkpoint's, so a version alone may go back.
+    pub incarnation: u64,
     pub bytes: Vec<u8>,
 }

@@ -42,6 +42,15 @@ impl fmt::Display for RunId {
     }
 }
 
+/// A number that differs between two starts of a service (the clock in nanoseconds and
+/// the process id), so those who talk to it can tell it restarted.
+pub fn incarnation() -> u64 {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    nanos ^ (u64::from(std::process::id()) << 40)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -124,6 +124,27 @@ fn run_config(run: &RunId) -> Result<Config, IpcError> {
 
 /// Where iceoryx2 keeps shared memory on Linux.
 const SHARED_MEMORY_DIR: &str = "/dev/shm";
+/// Where iceoryx2 keeps its node and service files (its default root path).
+const ICEORYX_DIR: &str = "/tmp/iceoryx2";
+
+/// Removes the files under `dir` (recursively) whose names start with `prefix`; how many.
+fn remove_files_with_prefix(dir: &std::path::Path, prefix: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            removed += remove_files_with_prefix(&path, prefix);
+        } else if entry.file_name().to_string_lossy().starts_with(prefix)
+            && std::fs::remove_file(&path).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
 
 /// iceoryx2 makes each run's global management segment readable and writable by every user
 /// (mode 0666); a run's shared memory is its user's alone, so that segment is narrowed to
@@ -188,6 +209,17 @@ pub fn clean_up_run(run: &RunId) -> Result<usize, IpcError> {
     // the prefix, so nobody can be using the segment.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&config) }
         .map_err(iox("removing the run's management segment"))?;
+    // A process killed while it created its node leaves a node iceoryx2 cannot classify
+    // (neither alive nor dead) and so does not remove; with no process of the run left,
+    // everything under the run's prefix is the run's litter.
+    let prefix = run.prefix();
+    let litter = [SHARED_MEMORY_DIR, ICEORYX_DIR]
+        .iter()
+        .map(|d| remove_files_with_prefix(std::path::Path::new(d), &prefix))
+        .sum::<usize>();
+    if litter > 0 {
+        tracing::warn!("removed {litter} files a process of run '{run}' left half-made");
+    }
     Ok(removed)
 }
 
@@ -658,7 +690,8 @@ pub struct WeightsSubscriber {
 }
 
 impl WeightsSubscriber {
-    /// The newest weights published since the last call, if any; garbage is skipped.
+    /// The last weights published since the last call, if any; garbage is skipped. (A
+    /// restarted learner's versions may be lower than the ones before: the last is newest.)
     pub fn latest(&self) -> Result<Option<Weights>, IpcError> {
         let mut newest: Option<Weights> = None;
         while let Some(sample) = self
@@ -667,8 +700,7 @@ impl WeightsSubscriber {
             .map_err(iox("receiving weights"))?
         {
             match codec::decode::<Weights>(sample.payload()) {
-                Ok(w) if newest.as_ref().is_none_or(|n| w.version > n.version) => newest = Some(w),
-                Ok(_) => {}
+                Ok(w) => newest = Some(w),
                 Err(why) => tracing::warn!("dropped a weights message: {why}"),
             }
         }

@@ -307,3 +307,82 @@ fn collect(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
         }
     }
 }
+
+/// The learner's metrics of a run folder, a JSON object per update.
+pub fn metrics(dir: &Path) -> Vec<Value> {
+    fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// The episodes of a run folder's buffer log (up to `limit`), as `dtsil-buffer dump` prints
+/// them.
+pub fn dump(dir: &Path, limit: usize) -> Vec<Value> {
+    let data = dir.join("buffer");
+    let out = run(
+        "dtsil-buffer",
+        &[
+            "dump",
+            data.to_str().unwrap(),
+            "--limit",
+            &limit.to_string(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// True once no process of `run` is left.
+pub fn no_process_of(run: &str) -> bool {
+    let out = std::process::Command::new("pgrep")
+        .args(["-f", &format!("--run {run}")])
+        .output()
+        .unwrap();
+    out.stdout.is_empty()
+}
+
+/// Small settings so a run of a few ten thousand steps makes several updates even in a
+/// debug build. An update takes two rounds of both actors (16 segments, 8 per round), so
+/// the actors' staleness bound is met by weights they already hold every other round.
+pub const SMALL: [&str; 8] = [
+    "--set",
+    "actors.envs=4",
+    "--set",
+    "ppo.batch_segments=16",
+    "--set",
+    "ppo.minibatches=2",
+    "--set",
+    "ppo.epochs=2",
+];
+
+/// `dtsil-run`'s arguments for a small Key-Door-Treasure run `run` with two actors in folder
+/// `dir` (add a budget and settings).
+pub fn small_kdt_args(run: &str, dir: &Path) -> Vec<String> {
+    let dir = dir.to_str().unwrap();
+    let head = [
+        "--config",
+        KDT_CONFIG,
+        "--run",
+        run,
+        "--run-dir",
+        dir,
+        "--actors",
+        "2",
+    ];
+    head.iter().chain(&SMALL).map(|s| s.to_string()).collect()
+}
+
+/// The Key-Door-Treasure experiment config.
+pub const KDT_CONFIG: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/key_door_treasure.toml"
+);

@@ -222,6 +222,8 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
 
     let good = episode(&[[0, 0], [0, 1], [1, 1]], 1.0);
     sender.send(&good, timeout).unwrap();
+    // The same (actor, env, episode) again: a resend, dropped.
+    sender.send(&good, timeout).unwrap();
     let mut seed = 0x2545_f491_4f6c_dd1du64;
     for i in 0..50 {
         // xorshift: random bytes of random length, never a valid envelope by chance.
@@ -246,9 +248,9 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
     let mut wrong_dim = episode(&[[0, 0], [5, 5]], 0.0);
     wrong_dim.steps[0].embedding = Embedding::new(&[1, 2, 3]).unwrap();
     sender.send(&wrong_dim, timeout).unwrap();
-    sender
-        .send(&episode(&[[0, 0], [2, 2]], 0.0), timeout)
-        .unwrap();
+    let mut second = episode(&[[0, 0], [2, 2]], 0.0);
+    second.header.episode = 1;
+    sender.send(&second, timeout).unwrap();
     sender.flush(timeout).unwrap();
 
     // Garbage on the request service gets an error answer, not a crash.
@@ -265,6 +267,7 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
     assert_eq!(stats["rejected"]["wrong_version"], 5);
     assert_eq!(stats["rejected"]["non_finite"], 1);
     assert_eq!(stats["rejected"]["wrong_embedding_dim"], 1);
+    assert_eq!(stats["rejected"]["duplicate"], 1);
     assert_eq!(stats["best"]["return"], 2.0);
     assert!(service.is_running());
     assert!(service.interrupt().success());

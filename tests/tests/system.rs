@@ -6,85 +6,21 @@ use serde_json::Value;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-/// Small settings so a run of a few ten thousand steps makes several updates even in a
-/// debug build. An update takes two rounds of both actors (16 segments, 8 per round), so
-/// the actors' staleness bound is met by weights they already hold every other round.
-const SMALL: [&str; 8] = [
-    "--set",
-    "actors.envs=4",
-    "--set",
-    "ppo.batch_segments=16",
-    "--set",
-    "ppo.minibatches=2",
-    "--set",
-    "ppo.epochs=2",
-];
-
 fn dtsil_run(run: &str, dir: &Path, extra: &[&str]) -> Value {
-    let dir_arg = dir.to_str().unwrap();
-    let config = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../configs/key_door_treasure.toml"
-    );
-    let mut args = vec![
-        "--config",
-        config,
-        "--run",
-        run,
-        "--run-dir",
-        dir_arg,
-        "--actors",
-        "2",
-    ];
-    args.extend_from_slice(&SMALL);
-    args.extend_from_slice(extra);
-    let out = integration_tests::run("dtsil-run", &args);
+    let mut args = small_kdt_args(run, dir);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = integration_tests::run("dtsil-run", &refs);
     assert!(
         out.status.success(),
         "dtsil-run failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), dir_arg);
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        dir.to_str().unwrap()
+    );
     serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
-/// The learner's metrics of a run folder, a JSON object per update.
-fn metrics(dir: &Path) -> Vec<Value> {
-    fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-fn dump(dir: &Path, limit: usize) -> Vec<Value> {
-    let data = dir.join("buffer");
-    let out = integration_tests::run(
-        "dtsil-buffer",
-        &[
-            "dump",
-            data.to_str().unwrap(),
-            "--limit",
-            &limit.to_string(),
-        ],
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-fn no_process_of(run: &str) -> bool {
-    let out = std::process::Command::new("pgrep")
-        .args(["-f", &format!("--run {run}")])
-        .output()
-        .unwrap();
-    out.stdout.is_empty()
 }
 
 #[test]
@@ -308,14 +244,10 @@ fn bad_input_is_a_one_line_error() {
             "/no/such/map.txt",
         ),
     ];
-    let config = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../configs/key_door_treasure.toml"
-    );
     for (args, needle) in cases {
         let mut all = vec![
             "--config".to_string(),
-            config.into(),
+            KDT_CONFIG.into(),
             "--run".into(),
             run.clone(),
         ];

@@ -41,6 +41,11 @@ struct RunArgs {
     /// This actor's number, 0 … actors.count − 1 (it seeds the actor's envs).
     #[arg(long, default_value_t = 0)]
     actor_id: u32,
+    /// Keep finished episodes in this file until the buffer has them on disk, so that a
+    /// restart of this actor sends what it had not had confirmed (dtsil-run gives
+    /// `<run folder>/actor-N.outbox`).
+    #[arg(long, value_name = "FILE")]
+    outbox: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -138,7 +143,7 @@ fn run_command(args: RunArgs) -> Result<(), String> {
     protocol::cli::init_logging();
     let config =
         protocol::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
-    actor::run::run_actor(&args.run, &config, args.actor_id)
+    actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
 }
 
 fn replay_command(args: ReplayArgs) -> Result<(), String> {

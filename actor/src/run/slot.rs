@@ -32,7 +32,10 @@ pub struct Slot {
     /// The GRU state is zeroed before the next step (episode start, chunk switch).
     pub reset_next: bool,
     pub episode: Episode,
+    /// Number of the env's next episode (counted from 0 over all starts of the actor).
     pub episodes_done: u64,
+    /// The demonstration of the last episode, followed again while the buffer is away.
+    pub last_demo: Option<(DemoMode, Vec<Embedding>)>,
     pub segment: RolloutSegment,
     /// Index of the current chunk in `segment.chunks`, once a step of this segment used it.
     pub segment_chunk: Option<u16>,

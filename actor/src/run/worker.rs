@@ -4,15 +4,15 @@
 //! rounds.
 
 use super::follower::{FollowRules, RewardShaping};
+use super::link::BufferLink;
+use super::outbox::Outbox;
 use super::slot::{Mode, Slot};
 use crate::env::{ActionSpace, make_env};
 use policy::Inference;
 use protocol::config::ExperimentConfig;
 use protocol::seed::{self, stream};
-use protocol::services::{BufferClient, Endpoint, WeightsSubscriber};
-use protocol::{
-    Action, BufferRequest, BufferResponse, DemoMode, Embedding, EpisodeHeader, Rollout, RunId,
-};
+use protocol::services::{Endpoint, WeightsSubscriber};
+use protocol::{Action, DemoMode, Embedding, EpisodeHeader, Rollout, RunId};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
@@ -22,11 +22,23 @@ const IPC_TIMEOUT: Duration = Duration::from_secs(60);
 /// How long an actor waits for the learner's first weights.
 const FIRST_WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
 
-/// Runs actor `actor_id` of `run` until a termination signal.
-pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Result<(), String> {
+/// Runs actor `actor_id` of `run` until a termination signal. With `outbox`, finished
+/// episodes are also kept in that file until the buffer has them on disk, so a restarted
+/// actor sends what it had not had confirmed.
+pub fn run_actor(
+    run: &RunId,
+    config: &ExperimentConfig,
+    actor_id: u32,
+    outbox: Option<&std::path::Path>,
+) -> Result<(), String> {
     let endpoint = Endpoint::join(run, &format!("actor-{actor_id}")).map_err(|e| e.to_string())?;
-    let mut episodes = endpoint.episode_sender().map_err(|e| e.to_string())?;
-    let mut buffer = endpoint.buffer_client(false).map_err(|e| e.to_string())?;
+    let sync = config.run.sync;
+    let outbox = Outbox::open(outbox, config.actors.outbox_episodes)?;
+    let Some((mut buffer, next_episodes)) =
+        BufferLink::connect(&endpoint, actor_id, outbox, sync.then_some(IPC_TIMEOUT))?
+    else {
+        return Ok(());
+    };
     let mut rollouts = endpoint.rollout_sender().map_err(|e| e.to_string())?;
     let weights = endpoint.weights_subscriber().map_err(|e| e.to_string())?;
 
@@ -38,17 +50,21 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         imitation_reward: config.dtsil.imitation_reward,
         shaping: RewardShaping::Clip2,
     };
-    let sync = config.run.sync;
     let imitates = config.run.algo.imitates();
 
-    let (mut inference, mut version) =
-        match wait_for_weights(&endpoint, &weights, None, FIRST_WEIGHTS_TIMEOUT)? {
+    let (mut inference, mut version, mut incarnation) =
+        match wait_for_weights(&endpoint, &weights, None, None, FIRST_WEIGHTS_TIMEOUT)? {
             Some(w) => (
                 Inference::from_weights(&w.bytes).map_err(|e| e.to_string())?,
                 w.version,
+                w.incarnation,
             ),
             None => return Ok(()),
         };
+    // The staleness bound counts rounds and updates from where this actor and this learner
+    // met: a resumed learner, or one that has run for a while before a restarted actor
+    // joins, is already past update 0.
+    let mut met = (0u64, version);
     let policy_config = *inference.config();
     let hidden = policy_config.hidden;
     let encoding_len = policy_config.demo_encoding_len();
@@ -61,9 +77,17 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
             config.env.warmup,
         )
         .map_err(|e| e.to_string())?;
+        // A restarted actor goes on from its next episode with fresh draws, not the ones
+        // its first start made.
+        let first_episode = next_episodes.get(&(env_index as u32)).copied().unwrap_or(0);
         let seed = seed::derive(
             config.run.seed,
-            &[stream::ENV, actor_id as u64, env_index as u64],
+            &[
+                stream::ENV,
+                actor_id as u64,
+                env_index as u64,
+                first_episode,
+            ],
         );
         slots.push(Slot {
             env,
@@ -81,7 +105,8 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                 start: Embedding::default(),
                 steps: Vec::new(),
             },
-            episodes_done: 0,
+            episodes_done: first_episode,
+            last_demo: None,
             segment: Default::default(),
             segment_chunk: None,
         });
@@ -105,7 +130,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
 
     let mut round: u64 = 0;
     for (env_index, slot) in slots.iter_mut().enumerate() {
-        let demo = request_demo(&mut buffer, slot, imitates)?;
+        let demo = next_demo(&mut buffer, slot, imitates)?;
         let header = header(actor_id, env_index, slot.episodes_done);
         let reset_seed = slot.rng.random();
         slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
@@ -124,7 +149,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         if sync { "sync" } else { "async" }
     );
 
-    while endpoint.keep_running(Duration::ZERO) {
+    'acting: while endpoint.keep_running(Duration::ZERO) {
         let episode_round = sync.then_some(round);
         for _ in 0..t_len {
             encode_pending(&inference, &mut slots, feature_dim);
@@ -180,10 +205,10 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
                 }
                 if transition.done {
                     let episode = slot.finish_episode(version, episode_round);
-                    episodes
-                        .send(&episode, IPC_TIMEOUT)
-                        .map_err(|e| e.to_string())?;
-                    let demo = request_demo(&mut buffer, slot, imitates)?;
+                    if !buffer.finish(&episode)? {
+                        break 'acting;
+                    }
+                    let demo = next_demo(&mut buffer, slot, imitates)?;
                     let header = header(actor_id, i, slot.episodes_done);
                     let reset_seed = slot.rng.random();
                     slot.begin_episode(reset_seed, demo, rules, header, feature_dim);
@@ -209,8 +234,9 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         if sync {
             // Every episode of this round must be in the buffer before the learner commits
             // the round.
-            episodes.flush(IPC_TIMEOUT).map_err(|e| e.to_string())?;
+            buffer.flush(IPC_TIMEOUT)?;
         }
+        buffer.check_in()?;
         let rollout = Rollout {
             actor: actor_id,
             round,
@@ -228,7 +254,7 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         let wanted = if sync {
             Some(round)
         } else {
-            staleness_bound(config, round)
+            staleness_bound(config, round - met.0).map(|updates| met.1 + updates)
         }
         // Weights already loaded may be new enough: no new version will come for them.
         .filter(|&v| v > version);
@@ -237,8 +263,17 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
         } else {
             Duration::ZERO
         };
-        match wait_for_weights(&endpoint, &weights, wanted, timeout)? {
-            Some(w) if w.version > version => {
+        match wait_for_weights(&endpoint, &weights, Some(incarnation), wanted, timeout)? {
+            Some(w) if w.version > version || w.incarnation != incarnation => {
+                if w.incarnation != incarnation {
+                    // The learner restarted from a checkpoint: its versions count from there.
+                    tracing::info!(
+                        "the learner restarted: weights version {} (held {version})",
+                        w.version
+                    );
+                    incarnation = w.incarnation;
+                    met = (round, w.version);
+                }
                 inference
                     .load_weights(&w.bytes)
                     .map_err(|e| e.to_string())?;
@@ -254,11 +289,16 @@ pub fn run_actor(run: &RunId, config: &ExperimentConfig, actor_id: u32) -> Resul
             None => {}
         }
     }
-    // Episodes still in shared memory would die with this process.
-    let _ = episodes.flush(Duration::from_secs(5));
+    // Episodes the buffer has not confirmed are sent again by the next start (from the
+    // outbox file), or lost with the process when there is none.
+    let unconfirmed = buffer.drain(Duration::from_secs(10));
+    if unconfirmed > 0 {
+        tracing::warn!("actor {actor_id} stops with {unconfirmed} episodes unconfirmed");
+    }
     let secs = started.elapsed().as_secs_f64();
+    let finished: Vec<u64> = slots.iter().map(|s| s.episodes_done).collect();
     tracing::info!(
-        "actor {actor_id} stopped after {round} rounds, {env_steps} env steps ({:.0} steps/s)",
+        "actor {actor_id} stopped after {round} rounds, {env_steps} env steps ({:.0} steps/s); episodes finished per env (over all its starts): {finished:?}",
         env_steps as f64 / secs.max(1e-9)
     );
     Ok(())
@@ -286,10 +326,10 @@ fn header(actor: u32, env: usize, episode: u64) -> EpisodeHeader {
 }
 
 /// Alg. 3 through the buffer service: a demonstration for the slot's next episode, drawn
-/// with a seed from the slot's own RNG so the draw is reproducible. The baselines
-/// (`imitates` false) follow none.
-fn request_demo(
-    buffer: &mut BufferClient,
+/// with a seed from the slot's own RNG so the draw is reproducible; while the buffer is
+/// away, the slot's last one again. The baselines (`imitates` false) follow none.
+fn next_demo(
+    buffer: &mut BufferLink,
     slot: &mut Slot,
     imitates: bool,
 ) -> Result<Option<(DemoMode, Vec<Embedding>)>, String> {
@@ -297,20 +337,19 @@ fn request_demo(
         return Ok(None);
     }
     let seed: u64 = slot.rng.random();
-    match buffer
-        .request(&BufferRequest::Demo { seed }, IPC_TIMEOUT)
-        .map_err(|e| e.to_string())?
-    {
-        BufferResponse::Demo(demo) => Ok(demo.map(|d| (d.mode, d.embeddings))),
-        other => Err(format!("the buffer answered a demo request with {other:?}")),
+    if let Some(demo) = buffer.demo(seed)? {
+        slot.last_demo = demo.map(|d| (d.mode, d.embeddings));
     }
+    Ok(slot.last_demo.clone())
 }
 
 /// Waits for weights: any (when `at_least` is None and `timeout` is zero, just looks), or
-/// at least version `at_least`. `None` when a termination signal came first.
+/// at least version `at_least`, or any of a learner other than `incarnation` (restarted).
+/// `None` when a termination signal came first.
 fn wait_for_weights(
     endpoint: &Endpoint,
     weights: &WeightsSubscriber,
+    incarnation: Option<u64>,
     at_least: Option<u64>,
     timeout: Duration,
 ) -> Result<Option<protocol::Weights>, String> {
@@ -321,6 +360,7 @@ fn wait_for_weights(
             newest = Some(w);
         }
         let enough = match (&newest, at_least) {
+            (Some(w), _) if incarnation.is_some_and(|i| i != w.incarnation) => true,
             (Some(w), Some(v)) => w.version >= v,
             (Some(_), None) => true,
             (None, _) => false,

@@ -75,11 +75,18 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Send the episodes of a JSON-lines file to a running buffer service.
+    /// Send the episodes of a JSON-lines file to a running buffer service. The buffer keeps
+    /// one copy of each (actor, env, episode): lines with a header (a `dump`) keep theirs;
+    /// lines without one become episodes 0, 1, 2, … of env 0 of actor `--actor`.
     Send {
         file: PathBuf,
         #[arg(long)]
         run: RunId,
+        /// The actor number of lines without a header [default: 1,000,000 + this process's
+        /// id, so two senders never collide; give one to make a second send of the same file
+        /// a no-op].
+        #[arg(long)]
+        actor: Option<u32>,
         /// Give up on an episode nobody takes within this many seconds.
         #[arg(long, default_value_t = 30.0)]
         timeout_s: f64,
@@ -123,10 +130,11 @@ fn main() -> ExitCode {
             seed,
         } => ingest(&file, config.load()?, json, entries, sample, seed),
         Command::Send {
+            actor,
             file,
             run,
             timeout_s,
-        } => send(&file, &run, Duration::from_secs_f64(timeout_s)),
+        } => send(&file, &run, actor, Duration::from_secs_f64(timeout_s)),
         Command::Dump { data_dir, limit } => {
             let episodes =
                 buffer_service::persist::read_log(&data_dir, limit.unwrap_or(usize::MAX))
@@ -202,8 +210,9 @@ fn ingest(
     Ok(())
 }
 
-fn send(file: &Path, run: &RunId, timeout: Duration) -> Result<(), String> {
-    let episodes = jsonl::read_file(file)?;
+fn send(file: &Path, run: &RunId, actor: Option<u32>, timeout: Duration) -> Result<(), String> {
+    let actor = actor.unwrap_or(1_000_000 + std::process::id());
+    let episodes = jsonl::read_file_numbered(file, actor)?;
     let endpoint = Endpoint::join(run, "buffer-send").map_err(|e| e.to_string())?;
     let mut sender = endpoint.episode_sender().map_err(|e| e.to_string())?;
     for (i, episode) in episodes.iter().enumerate() {

@@ -1,0 +1,226 @@
+//! An actor's connection to the buffer service: demonstrations in, finished episodes out
+//! through the [`Outbox`], and the ledger that confirms them.
+//!
+//! Async mode keeps acting while the buffer service is away (killed, restarting): episodes
+//! wait in the outbox (the actor waits only when it is full), an episode starts with the
+//! slot's last demonstration, and a short look at the ledger every round notices when the
+//! service is back. Sync mode is patient instead: a buffer that does not answer in time is
+//! an error, since a run that must repeat exactly cannot act on a stale demonstration.
+
+use super::outbox::Outbox;
+use protocol::services::{BufferClient, Endpoint, EpisodeSender};
+use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, IpcError, codec};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// How long a request or a send may take while the buffer service answers.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long a look at the ledger waits while the buffer service is away (once a round: the
+/// longest an away buffer slows acting, and enough for a live one on a loaded machine).
+const AWAY_TIMEOUT: Duration = Duration::from_secs(1);
+/// Per env, the number of its next episode.
+pub type NextEpisodes = BTreeMap<u32, u64>;
+
+/// How often a waiting actor says why it waits.
+const WAIT_REPORT_EVERY: Duration = Duration::from_secs(10);
+
+pub struct BufferLink<'a> {
+    endpoint: &'a Endpoint,
+    episodes: EpisodeSender<'a>,
+    client: BufferClient<'a>,
+    outbox: Outbox,
+    actor: u32,
+    /// Sync mode: every request waits up to `patient`, and a timeout is an error.
+    patient: Option<Duration>,
+    /// Since when the buffer service has not answered.
+    away_since: Option<Instant>,
+}
+
+impl<'a> BufferLink<'a> {
+    /// Connects actor `actor` and waits for the buffer's first ledger (as long as it
+    /// takes); returns the link and, per env, the number of the env's next episode: past
+    /// both what the buffer holds and what the outbox kept from a previous run.
+    pub fn connect(
+        endpoint: &'a Endpoint,
+        actor: u32,
+        outbox: Outbox,
+        patient: Option<Duration>,
+    ) -> Result<Option<(Self, NextEpisodes)>, String> {
+        let mut link = Self {
+            endpoint,
+            episodes: endpoint.episode_sender().map_err(|e| e.to_string())?,
+            client: endpoint.buffer_client(false).map_err(|e| e.to_string())?,
+            outbox,
+            actor,
+            patient,
+            away_since: None,
+        };
+        let started = Instant::now();
+        let mut reported = Instant::now();
+        let ledger = loop {
+            match link.ledger(ANSWER_TIMEOUT) {
+                Ok(ledger) => break ledger,
+                Err(IpcError::Terminated) => return Ok(None),
+                Err(e) if patient.is_some_and(|p| started.elapsed() >= p) => {
+                    return Err(e.to_string());
+                }
+                Err(e) => {
+                    if reported.elapsed() >= WAIT_REPORT_EVERY {
+                        tracing::warn!("waiting for the buffer service: {e}");
+                        reported = Instant::now();
+                    }
+                    if !endpoint.keep_running(AWAY_TIMEOUT) {
+                        return Ok(None);
+                    }
+                }
+            }
+        };
+        let mut next = ledger.ingested.clone();
+        for (env, n) in link.outbox.next_episodes() {
+            let e = next.entry(env).or_default();
+            *e = (*e).max(n);
+        }
+        if !link.outbox.is_empty() {
+            tracing::info!(
+                "actor {actor}: {} episodes of an earlier run wait for the buffer's confirmation",
+                link.outbox.len()
+            );
+        }
+        link.confirm(&ledger)?;
+        Ok(Some((link, next)))
+    }
+
+    fn ledger(&mut self, timeout: Duration) -> Result<ActorLedger, IpcError> {
+        match self
+            .client
+            .request(&BufferRequest::Ledger { actor: self.actor }, timeout)?
+        {
+            BufferResponse::Ledger(ledger) => Ok(ledger),
+            other => Err(IpcError::Iceoryx(format!(
+                "the buffer answered a ledger request with {other:?}"
+            ))),
+        }
+    }
+
+    fn timeout(&self) -> Duration {
+        match (self.patient, self.away_since) {
+            (Some(p), _) => p,
+            (None, None) => ANSWER_TIMEOUT,
+            (None, Some(_)) => AWAY_TIMEOUT,
+        }
+    }
+
+    /// Notes a failed request: an error when patient, else the buffer is away. A request
+    /// cut short by a termination signal is neither: the actor's loop is about to stop.
+    fn away(&mut self, error: IpcError) -> Result<(), String> {
+        if error == IpcError::Terminated {
+            return Ok(());
+        }
+        if self.patient.is_some() {
+            return Err(error.to_string());
+        }
+        if self.away_since.is_none() {
+            tracing::warn!(
+                "the buffer service does not answer ({error}); acting on, {} episodes kept",
+                self.outbox.len()
+            );
+            self.away_since = Some(Instant::now());
+        }
+        Ok(())
+    }
+
+    fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), String> {
+        if let Some(since) = self.away_since.take() {
+            tracing::info!(
+                "the buffer service is back after {:.1} s; {} episodes to confirm",
+                since.elapsed().as_secs_f64(),
+                self.outbox.len()
+            );
+        }
+        self.outbox.confirm(ledger)?;
+        self.send_unsent()
+    }
+
+    /// Sends what the running buffer service has not had yet, in order; stops at the first
+    /// message it does not take.
+    fn send_unsent(&mut self) -> Result<(), String> {
+        if self.away_since.is_some() {
+            return Ok(());
+        }
+        let timeout = self.timeout();
+        while let Some(message) = self.outbox.next_unsent() {
+            if let Err(e) = self.episodes.send_bytes(message, timeout) {
+                return self.away(e);
+            }
+            self.outbox.mark_sent();
+        }
+        Ok(())
+    }
+
+    /// Alg. 3 through the buffer service: a demonstration drawn with `seed` (`Ok(None)` while
+    /// the buffer is away: the caller falls back on the last one).
+    pub fn demo(&mut self, seed: u64) -> Result<Option<Option<Demo>>, String> {
+        if self.away_since.is_some() {
+            return Ok(None);
+        }
+        match self
+            .client
+            .request(&BufferRequest::Demo { seed }, self.timeout())
+        {
+            Ok(BufferResponse::Demo(demo)) => Ok(Some(demo)),
+            Ok(other) => Err(format!("the buffer answered a demo request with {other:?}")),
+            Err(e) => self.away(e).map(|()| None),
+        }
+    }
+
+    /// Hands a finished episode over: kept in the outbox, sent when the buffer takes it.
+    /// Waits while the outbox is full; false if a termination signal came meanwhile.
+    pub fn finish(&mut self, episode: &Episode) -> Result<bool, String> {
+        self.outbox.push(episode, codec::encode(episode))?;
+        self.send_unsent()?;
+        let mut reported: Option<Instant> = None;
+        while self.outbox.is_full() {
+            if reported.is_none_or(|t| t.elapsed() >= WAIT_REPORT_EVERY) {
+                tracing::warn!(
+                    "{} episodes wait for the buffer service: the actor waits for it",
+                    self.outbox.len()
+                );
+                reported = Some(Instant::now());
+            }
+            self.check_in()?;
+            if self.outbox.is_full() && !self.endpoint.keep_running(AWAY_TIMEOUT) {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// A look at the ledger (once a round): forgets what is durable, resends to a restarted
+    /// service, notices a service that is back.
+    pub fn check_in(&mut self) -> Result<(), String> {
+        let timeout = self.timeout();
+        match self.ledger(timeout) {
+            Ok(ledger) => self.confirm(&ledger),
+            Err(e) => self.away(e),
+        }
+    }
+
+    /// Sync mode: waits until the buffer has taken every episode sent (it must have them
+    /// before the learner commits the round).
+    pub fn flush(&mut self, timeout: Duration) -> Result<(), String> {
+        self.episodes.flush(timeout).map_err(|e| e.to_string())
+    }
+
+    /// At the end: waits up to `timeout` for the buffer to confirm every episode (what is
+    /// left stays in the spool for the next start). Returns how many are unconfirmed.
+    pub fn drain(&mut self, timeout: Duration) -> usize {
+        let started = Instant::now();
+        while !self.outbox.is_empty() && started.elapsed() < timeout {
+            if self.check_in().is_err() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.outbox.len()
+    }
+}

@@ -1,0 +1,348 @@
+//! An actor's finished episodes that the buffer service does not yet hold durably, in the
+//! order they finished. Kept until the buffer's ledger says they are on its disk; sent
+//! again, from the first one not durable, whenever a new buffer service has started (it may
+//! have died with them queued). With a spool file every episode is written there before it
+//! is sent, so a restarted actor sends what its previous run left unconfirmed; a kill -9
+//! loses nothing but the episode it was in the middle of.
+//!
+//! Spool file: records of [`protocol::framed`], each the postcard of a [`Spooled`]; rewritten
+//! without the confirmed ones now and then.
+
+use protocol::framed;
+use protocol::{ActorLedger, Episode};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A spool record longer than this is damage, not an episode.
+const MAX_SPOOLED_LEN: u32 = 256 << 20;
+/// Confirmed records the spool may carry before it is rewritten without them.
+const COMPACT_AFTER: usize = 1024;
+
+/// One finished episode as the buffer will see it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Spooled {
+    env: u32,
+    episode: u64,
+    /// The encoded message.
+    message: Vec<u8>,
+}
+
+struct Spool {
+    path: PathBuf,
+    file: File,
+    /// Records in the file that the buffer has confirmed.
+    confirmed: usize,
+}
+
+pub struct Outbox {
+    pending: VecDeque<Spooled>,
+    /// How many of `pending`, from the front, went to the buffer service now running.
+    sent: usize,
+    /// The buffer service they went to.
+    incarnation: Option<u64>,
+    capacity: usize,
+    spool: Option<Spool>,
+}
+
+/// The intact records at the start of a spool file's bytes, where they end, and why the
+/// bytes after them are not a record.
+pub fn decode_spool(bytes: &[u8]) -> (Vec<Spooled>, usize, Option<String>) {
+    let mut records = Vec::new();
+    let mut offset = 0;
+    while offset < bytes.len() {
+        let record =
+            framed::split_record(&bytes[offset..], MAX_SPOOLED_LEN).and_then(|(body, used)| {
+                postcard::from_bytes::<Spooled>(body)
+                    .map(|s| (s, used))
+                    .map_err(|e| format!("undecodable record ({e})"))
+            });
+        match record {
+            Ok((spooled, used)) => {
+                records.push(spooled);
+                offset += used;
+            }
+            Err(why) => return (records, offset, Some(why)),
+        }
+    }
+    (records, offset, None)
+}
+
+impl Outbox {
+    /// An outbox of up to `capacity` episodes; with `spool`, the episodes a previous run of
+    /// this actor left there are pending again (a torn last record is cut).
+    pub fn open(spool: Option<&Path>, capacity: usize) -> Result<Self, String> {
+        let mut outbox = Self {
+            pending: VecDeque::new(),
+            sent: 0,
+            incarnation: None,
+            capacity: capacity.max(1),
+            spool: None,
+        };
+        let Some(path) = spool else {
+            return Ok(outbox);
+        };
+        let bytes = match fs::read(path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => return Err(format!("cannot read outbox {}: {e}", path.display())),
+        };
+        let (records, offset, damage) = decode_spool(&bytes);
+        if let Some(why) = damage {
+            // The actor died while writing: that episode was never finished.
+            tracing::warn!(
+                "outbox {}: {why} at byte {offset}; cut {} bytes",
+                path.display(),
+                bytes.len() - offset
+            );
+        }
+        outbox.pending.extend(records);
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| format!("cannot open outbox {}: {e}", path.display()))?;
+        file.set_len(offset as u64)
+            .map_err(|e| format!("cannot cut outbox {}: {e}", path.display()))?;
+        outbox.spool = Some(Spool {
+            path: path.to_owned(),
+            file,
+            confirmed: 0,
+        });
+        Ok(outbox)
+    }
+
+    /// Episodes waiting for the buffer's confirmation.
+    pub fn len(&self) -> usize {
+        self.pending.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pending.is_empty()
+    }
+
+    /// No room for another episode: the actor waits for the buffer.
+    pub fn is_full(&self) -> bool {
+        self.pending.len() >= self.capacity
+    }
+
+    /// Per env, the number after the last pending episode.
+    pub fn next_episodes(&self) -> BTreeMap<u32, u64> {
+        let mut next = BTreeMap::new();
+        for s in &self.pending {
+            let n: &mut u64 = next.entry(s.env).or_default();
+            *n = (*n).max(s.episode + 1);
+        }
+        next
+    }
+
+    /// Keeps `episode` (encoded as `message`) until the buffer confirms it.
+    pub fn push(&mut self, episode: &Episode, message: Vec<u8>) -> Result<(), String> {
+        let spooled = Spooled {
+            env: episode.header.env,
+            episode: episode.header.episode,
+            message,
+        };
+        if let Some(spool) = &mut self.spool {
+            let body = postcard::to_stdvec(&spooled)
+                .map_err(|e| format!("cannot encode an outbox record: {e}"))?;
+            spool
+                .file
+                .write_all(&framed::record(&body))
+                .map_err(|e| format!("cannot write outbox {}: {e}", spool.path.display()))?;
+        }
+        self.pending.push_back(spooled);
+        Ok(())
+    }
+
+    /// Forgets what `ledger` says is durable; after a restart of the buffer service (a new
+    /// incarnation), everything left is to be sent again.
+    pub fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), String> {
+        if self.incarnation != Some(ledger.incarnation) {
+            self.incarnation = Some(ledger.incarnation);
+            self.sent = 0;
+        }
+        let durable = |s: &Spooled| s.episode < ledger.durable.get(&s.env).copied().unwrap_or(0);
+        let before = self.pending.len();
+        // Envs are confirmed independently; what is durable is dropped wherever it sits.
+        let mut kept = VecDeque::with_capacity(before);
+        let mut sent = self.sent;
+        for (i, s) in std::mem::take(&mut self.pending).into_iter().enumerate() {
+            if durable(&s) {
+                if i < self.sent {
+                    sent -= 1;
+                }
+            } else {
+                kept.push_back(s);
+            }
+        }
+        self.pending = kept;
+        self.sent = sent;
+        let confirmed = before - self.pending.len();
+        if let Some(spool) = &mut self.spool {
+            spool.confirmed += confirmed;
+            if spool.confirmed >= COMPACT_AFTER {
+                self.compact()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The first message not yet sent to the buffer service now running.
+    pub fn next_unsent(&self) -> Option<&[u8]> {
+        self.pending.get(self.sent).map(|s| s.message.as_slice())
+    }
+
+    /// The next unsent message went out.
+    pub fn mark_sent(&mut self) {
+        self.sent = (self.sent + 1).min(self.pending.len());
+    }
+
+    /// Rewrites the spool with the pending episodes only (a temporary file renamed over it:
+    /// a crash meanwhile leaves the old spool, whose extra records the buffer drops as
+    /// duplicates).
+    fn compact(&mut self) -> Result<(), String> {
+        let Some(spool) = &mut self.spool else {
+            return Ok(());
+        };
+        let mut bytes = Vec::new();
+        for s in &self.pending {
+            let body = postcard::to_stdvec(s)
+                .map_err(|e| format!("cannot encode an outbox record: {e}"))?;
+            bytes.extend_from_slice(&framed::record(&body));
+        }
+        let tmp = spool.path.with_extension("tmp");
+        fs::write(&tmp, &bytes)
+            .and_then(|()| fs::rename(&tmp, &spool.path))
+            .map_err(|e| format!("cannot rewrite outbox {}: {e}", spool.path.display()))?;
+        spool.file = OpenOptions::new()
+            .append(true)
+            .open(&spool.path)
+            .map_err(|e| format!("cannot open outbox {}: {e}", spool.path.display()))?;
+        spool.confirmed = 0;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::EpisodeHeader;
+
+    fn episode(env: u32, n: u64) -> Episode {
+        Episode {
+            header: EpisodeHeader {
+                env,
+                episode: n,
+                ..EpisodeHeader::default()
+            },
+            start: protocol::Embedding::new(&[0]).unwrap(),
+            steps: Vec::new(),
+        }
+    }
+
+    fn ledger(incarnation: u64, durable: &[(u32, u64)]) -> ActorLedger {
+        ActorLedger {
+            incarnation,
+            ingested: durable.iter().copied().collect(),
+            durable: durable.iter().copied().collect(),
+        }
+    }
+
+    fn unsent(outbox: &Outbox) -> Vec<Vec<u8>> {
+        outbox
+            .pending
+            .iter()
+            .skip(outbox.sent)
+            .map(|s| s.message.clone())
+            .collect()
+    }
+
+    fn temp_path(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("dtsil-outbox-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        fs::create_dir_all(&dir).unwrap();
+        dir.join("actor-0.outbox")
+    }
+
+    #[test]
+    fn sends_in_order_forgets_what_is_durable_and_resends_to_a_new_buffer() {
+        let mut outbox = Outbox::open(None, 3).unwrap();
+        for (env, n) in [(0, 0), (1, 0), (0, 1)] {
+            outbox
+                .push(&episode(env, n), vec![env as u8, n as u8])
+                .unwrap();
+        }
+        assert!(outbox.is_full());
+        outbox.confirm(&ledger(1, &[])).unwrap();
+        assert_eq!(unsent(&outbox), [[0, 0], [1, 0], [0, 1]]);
+        outbox.mark_sent();
+        outbox.mark_sent();
+        assert_eq!(unsent(&outbox), [[0, 1]]);
+        // Env 1's episode 0 is on disk; env 0's are not.
+        outbox.confirm(&ledger(1, &[(1, 1)])).unwrap();
+        assert_eq!(outbox.len(), 2);
+        assert_eq!(unsent(&outbox), [[0, 1]]);
+        assert_eq!(outbox.next_episodes(), BTreeMap::from([(0, 2)]));
+        // A new buffer service: what it has not confirmed goes out again, in order.
+        outbox.confirm(&ledger(2, &[(0, 1)])).unwrap();
+        assert_eq!(unsent(&outbox), [[0, 1]]);
+        outbox.mark_sent();
+        outbox.confirm(&ledger(2, &[(0, 2), (1, 1)])).unwrap();
+        assert!(outbox.is_empty() && unsent(&outbox).is_empty());
+    }
+
+    #[test]
+    fn a_restarted_actor_finds_its_unconfirmed_episodes_in_the_spool() {
+        let path = temp_path("spool");
+        let mut outbox = Outbox::open(Some(&path), 100).unwrap();
+        for n in 0..4 {
+            outbox.push(&episode(0, n), vec![n as u8; 10]).unwrap();
+        }
+        outbox.confirm(&ledger(1, &[(0, 2)])).unwrap();
+        drop(outbox);
+        // Killed while writing a fifth: its torn record is cut.
+        let mut file = OpenOptions::new().append(true).open(&path).unwrap();
+        file.write_all(&framed::record(b"half a record")[..9])
+            .unwrap();
+        let mut again = Outbox::open(Some(&path), 100).unwrap();
+        assert_eq!(again.next_episodes(), BTreeMap::from([(0, 4)]));
+        // Not compacted yet, so the confirmed two are back too; the ledger drops them.
+        again.confirm(&ledger(1, &[(0, 2)])).unwrap();
+        assert_eq!(unsent(&again), [vec![2u8; 10], vec![3u8; 10]]);
+        again.push(&episode(0, 4), vec![4; 10]).unwrap();
+        drop(again);
+        let third = Outbox::open(Some(&path), 100).unwrap();
+        assert_eq!(third.len(), 5);
+        fs::remove_dir_all(path.parent().unwrap()).unwrap();
+    }
+
+    #[test]
+    fn the_spool_is_rewritten_without_what_is_confirmed() {
+        let path = temp_path("compact");
+        let mut outbox = Outbox::open(Some(&path), 2 * COMPACT_AFTER).unwrap();
+        for n in 0..(COMPACT_AFTER as u64 + 1) {
+            outbox.push(&episode(0, n), vec![1; 4]).unwrap();
+        }
+        let full = fs::metadata(&path).unwrap().len();
+        outbox
+            .confirm(&ledger(1, &[(0, COMPACT_AFTER as u64)]))
+            .unwrap();
+        assert_eq!(outbox.len(), 1);
+        let compacted = fs::metadata(&path).unwrap().len();
+        assert!(compacted * 1000 < full, "{compacted} of {full} bytes");
+        outbox
+            .push(&episode(0, COMPACT_AFTER as u64 + 1), vec![2; 4])
+            .unwrap();
+        drop(outbox);
+        let again = Outbox::open(Some(&path), 10).unwrap();
+        assert_eq!(
+            again.next_episodes(),
+            BTreeMap::from([(0, COMPACT_AFTER as u64 + 2)])
+        );
+        assert_eq!(again.len(), 2);
+        fs::remove_dir_all(path.parent().unwrap()).unwrap();
+    }
+}
