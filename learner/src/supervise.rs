@@ -94,20 +94,27 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
         Ok(v) => v,
         Err(e) => {
             stop_all(&mut members);
-            let _ = services::clean_up_run(&plan.run);
+            clean_up(&plan.run);
             return Err(e);
         }
     };
     let final_stats = stop_all_and_read(plan, &mut members, &progress);
     // The learner may have finished more updates while the actors stopped.
     read_updates(&plan.run_dir, &mut progress);
-    let _ = services::clean_up_run(&plan.run);
+    clean_up(&plan.run);
     let summary = summarize(plan, end, &progress, final_stats.as_ref(), &members);
     let summary_path = dir.join("summary.json");
     fs::write(&summary_path, format!("{:#}\n", summary))
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
     plot(plan);
     Ok(summary)
+}
+
+/// Removes what the run left in shared memory (its processes have all stopped).
+fn clean_up(run: &RunId) {
+    if let Err(e) = services::clean_up_run(run) {
+        tracing::warn!("cannot clean up the run's shared memory: {e}");
+    }
 }
 
 fn toml_text(config: &ExperimentConfig) -> Result<String, String> {
@@ -170,7 +177,20 @@ fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
         .open(&log_path)
         .map_err(|e| format!("cannot open {}: {e}", log_path.display()))?;
     let path = plan.bin_dir.join(bin);
-    Command::new(&path)
+    let mut command = Command::new(&path);
+    // A supervisor that dies (kill -9) takes its processes along: each gets SIGINT, the
+    // clean stop, instead of running on with nobody watching.
+    // SAFETY: prctl is async-signal-safe and touches nothing of the parent's memory.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        command.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGINT) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command
         .args(&args)
         .stdin(Stdio::null())
         .stdout(Stdio::null())

@@ -202,8 +202,11 @@ pub fn clean_up_run(run: &RunId) -> Result<usize, IpcError> {
     }
     let removed = dead.len();
     for view in dead {
-        view.try_remove_stale_resources()
-            .map_err(iox("removing a dead process's resources"))?;
+        // One that cannot be taken apart (killed while it was made) goes with the litter
+        // below.
+        if let Err(e) = view.try_remove_stale_resources() {
+            tracing::debug!("removing a dead process's resources: {e:?}");
+        }
     }
     // SAFETY: no process of this run is alive (checked above), and no other run shares
     // the prefix, so nobody can be using the segment.
