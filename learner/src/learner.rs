@@ -265,10 +265,12 @@ pub fn run_learner(
 /// An update that failed because a termination signal cut its requests short ends the run
 /// cleanly (that update is dropped); any other failure is an error.
 fn stopped_or(endpoint: &Endpoint, error: String, learner: &mut Learner) -> Result<(), String> {
-    if endpoint.keep_running(Duration::ZERO) {
-        Err(error)
-    } else {
+    // The request that saw the signal may have been the only one to see it.
+    let signalled = error == protocol::IpcError::Terminated.to_string();
+    if signalled || !endpoint.keep_running(Duration::ZERO) {
         learner.stop()
+    } else {
+        Err(error)
     }
 }
 
