@@ -47,11 +47,15 @@ impl Role {
             Role::Actor(i) => format!("actor-{i}"),
         }
     }
+
+    /// Where its stderr goes: `<name>.log` in the run folder.
+    fn log(self, run_dir: &Path) -> PathBuf {
+        run_dir.join(format!("{}.log", self.name()))
+    }
 }
 
 struct Member {
     role: Role,
-    name: String,
     child: Child,
     /// When it died, within the last [`CRASH_WINDOW`].
     deaths: VecDeque<Instant>,
@@ -82,7 +86,6 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
         for role in roles {
             members.push(Member {
                 role,
-                name: role.name(),
                 child: launch(plan, role)?,
                 deaths: VecDeque::new(),
                 restarts: 0,
@@ -170,7 +173,7 @@ fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
             .concat(),
         ),
     };
-    let log_path = dir.join(format!("{}.log", role.name()));
+    let log_path = role.log(dir);
     let log = fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -284,7 +287,8 @@ fn restart_if_dead(plan: &Plan, m: &mut Member) -> Result<(), String> {
     let Some(status) = m.child.try_wait().map_err(|e| e.to_string())? else {
         return Ok(());
     };
-    let log = plan.run_dir.join(format!("{}.log", m.name));
+    let log = m.role.log(&plan.run_dir);
+    let name = m.role.name();
     let last = fs::read_to_string(&log)
         .ok()
         .and_then(|t| t.lines().last().map(str::to_owned))
@@ -302,20 +306,20 @@ fn restart_if_dead(plan: &Plan, m: &mut Member) -> Result<(), String> {
     if plan.config.run.sync {
         return Err(format!(
             "{} exited ({status}): {last} (see {}); sync runs are not restarted",
-            m.name,
+            name,
             log.display()
         ));
     }
     if m.deaths.len() >= plan.config.run.max_deaths_per_minute {
         return Err(format!(
             "{} exited {} times within {}s, last ({status}): {last} (see {}); the run is stopped",
-            m.name,
+            name,
             m.deaths.len(),
             CRASH_WINDOW.as_secs(),
             log.display()
         ));
     }
-    tracing::warn!("{} exited ({status}): {last}; restarting it", m.name);
+    tracing::warn!("{name} exited ({status}): {last}; restarting it");
     // What a process killed hard left in shared memory is removed by iceoryx2 when the new
     // one creates its node and opens its services.
     m.child = launch(plan, m.role)?;
@@ -378,18 +382,21 @@ fn interrupt(member: &Member) {
 
 /// Stops members in order (actors, then the learner, then the buffer so that it takes the
 /// last episodes), each with SIGINT and, after a grace period, SIGKILL.
-fn stop_members(members: &mut [Member], names: impl Fn(&str) -> bool) {
+fn stop_members(members: &mut [Member], which: impl Fn(Role) -> bool) {
     let grace = Duration::from_secs(30);
-    for m in members.iter().filter(|m| names(&m.name)) {
+    for m in members.iter().filter(|m| which(m.role)) {
         interrupt(m);
     }
     let started = Instant::now();
-    for m in members.iter_mut().filter(|m| names(&m.name)) {
+    for m in members.iter_mut().filter(|m| which(m.role)) {
         loop {
             match m.child.try_wait() {
                 Ok(Some(_)) | Err(_) => break,
                 Ok(None) if started.elapsed() > grace => {
-                    tracing::warn!("{} did not stop within {grace:?}; killing it", m.name);
+                    tracing::warn!(
+                        "{} did not stop within {grace:?}; killing it",
+                        m.role.name()
+                    );
                     let _ = m.child.kill();
                     let _ = m.child.wait();
                     break;
@@ -400,15 +407,19 @@ fn stop_members(members: &mut [Member], names: impl Fn(&str) -> bool) {
     }
 }
 
+fn is_actor(role: Role) -> bool {
+    matches!(role, Role::Actor(_))
+}
+
 fn stop_all(members: &mut [Member]) {
-    stop_members(members, |n| n.starts_with("actor"));
-    stop_members(members, |n| n == "learner");
-    stop_members(members, |n| n == "buffer");
+    stop_members(members, is_actor);
+    stop_members(members, |r| r == Role::Learner);
+    stop_members(members, |r| r == Role::Buffer);
 }
 
 fn stop_all_and_read(plan: &Plan, members: &mut [Member], progress: &Progress) -> Option<Stats> {
-    stop_members(members, |n| n.starts_with("actor"));
-    stop_members(members, |n| n == "learner");
+    stop_members(members, is_actor);
+    stop_members(members, |r| r == Role::Learner);
     // The buffer has every episode now: its statistics are the run's final ones.
     let stats = Endpoint::join(&plan.run, "supervisor-end")
         .ok()
@@ -419,7 +430,7 @@ fn stop_all_and_read(plan: &Plan, members: &mut [Member], progress: &Progress) -
                 _ => None,
             }
         });
-    stop_members(members, |n| n == "buffer");
+    stop_members(members, |r| r == Role::Buffer);
     stats.or_else(|| progress.stats.clone())
 }
 
@@ -433,7 +444,7 @@ fn summarize(
     let steps = stats.map_or(0, |s| s.steps);
     let restarts: serde_json::Map<String, Value> = members
         .iter()
-        .map(|m| (m.name.clone(), m.restarts.into()))
+        .map(|m| (m.role.name(), m.restarts.into()))
         .collect();
     json!({
         "env_steps": steps,
