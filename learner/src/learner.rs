@@ -5,7 +5,7 @@ use crate::batch::{self, Layout, Prepared};
 use crate::checkpoint::{self, LearnerState};
 use crate::metrics::MetricsLog;
 use crate::schedule::BetaSchedule;
-use crate::sil::SilReplay;
+use crate::sil::{self, SilReplay};
 use actor::env::{ActionSpace, Env, make_env};
 use policy::{
     Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
@@ -147,20 +147,20 @@ pub fn run_learner(
         value_coef: config.sil.value_coef,
         max_advantage: config.sil.max_advantage,
     });
-    // Not in checkpoints: a resumed PPO+SIL run refills its replay from new episodes.
+    let layout = Layout {
+        feature_dim: pc.feature_dim,
+        demo_len: pc.demo_len,
+        hidden: pc.hidden,
+    };
     let sil = config
         .run
         .algo
         .self_imitates()
-        .then(|| SilReplay::new(config.sil.clone(), config.ppo.gamma));
+        .then(|| open_replay(&config, &layout, resume));
     let endpoint = Endpoint::join(run, "learner").map_err(|e| e.to_string())?;
     let rollouts = endpoint.rollout_receiver().map_err(|e| e.to_string())?;
     let mut learner = Learner {
-        layout: Layout {
-            feature_dim: pc.feature_dim,
-            demo_len: pc.demo_len,
-            hidden: pc.hidden,
-        },
+        layout,
         env,
         trainer,
         state,
@@ -570,7 +570,44 @@ impl Learner<'_> {
         self.state.trainer = self.trainer.checkpoint();
         let result = checkpoint::save(&self.run_dir.join(CHECKPOINT_FILE), &self.state);
         self.state.trainer = Vec::new();
-        result
+        result?;
+        match &self.sil {
+            Some(replay) => replay.save(&self.run_dir.join(sil::REPLAY_FILE)),
+            None => Ok(()),
+        }
+    }
+}
+
+/// PPO+SIL's replay: when the learner resumes, the one saved next to its checkpoint, else
+/// empty. A damaged replay file is set aside with a warning: the replay is past experience,
+/// which refills, not something the run cannot go on without.
+fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>) -> SilReplay {
+    let (sil, gamma) = (config.sil.clone(), config.ppo.gamma);
+    let Some(path) = resume.map(|checkpoint| checkpoint.with_file_name(sil::REPLAY_FILE)) else {
+        return SilReplay::new(sil, gamma);
+    };
+    match SilReplay::load(&path, sil.clone(), gamma, layout) {
+        Ok(Some(replay)) => {
+            tracing::info!(
+                "PPO+SIL replay of {} env steps read from {}",
+                replay.steps(),
+                path.display()
+            );
+            replay
+        }
+        Ok(None) => {
+            tracing::warn!("no PPO+SIL replay at {}: it starts empty", path.display());
+            SilReplay::new(sil, gamma)
+        }
+        Err(error) => {
+            let aside = path.with_extension("bin.damaged");
+            let _ = std::fs::rename(&path, &aside);
+            tracing::warn!(
+                "{error}: set aside as {}, the replay starts empty",
+                aside.display()
+            );
+            SilReplay::new(sil, gamma)
+        }
     }
 }
 
@@ -587,4 +624,32 @@ fn add(sum: &mut TrainStats, s: &TrainStats, with_sl: bool) {
     }
     sum.sil_policy_loss += s.sil_policy_loss;
     sum.sil_value_loss += s.sil_value_loss;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_damaged_replay_is_set_aside_and_the_replay_starts_empty() {
+        let dir = std::env::temp_dir().join(format!("dtsil-replay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let checkpoint = dir.join(CHECKPOINT_FILE);
+        let file = dir.join(sil::REPLAY_FILE);
+        std::fs::write(&file, b"not a replay").unwrap();
+        let layout = Layout {
+            feature_dim: 1,
+            demo_len: 1,
+            hidden: 2,
+        };
+        let config = ExperimentConfig::default();
+        let replay = open_replay(&config, &layout, Some(&checkpoint));
+        assert_eq!(replay.steps(), 0);
+        assert!(!file.exists());
+        let aside = std::fs::read(dir.join("sil_replay.bin.damaged")).unwrap();
+        assert_eq!(aside, b"not a replay", "kept for a look");
+        // No replay next to the checkpoint: empty too.
+        assert_eq!(open_replay(&config, &layout, Some(&checkpoint)).steps(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -5,19 +5,33 @@
 //! The policy is recurrent, so the replay keeps whole rollout segments (with the GRU state
 //! the actor started them from) rather than single steps, and a segment's priority is the
 //! mean (R − V)+ of its steps.
+//!
+//! The replay is saved next to each learner checkpoint ([`REPLAY_FILE`]: a
+//! [`protocol::framed`] file under `DTSILSIL` whose body is the postcard of the replay's
+//! contents), so a resumed PPO+SIL run goes on imitating what it had found instead of
+//! starting from an empty replay.
 
-use crate::batch::{Layout, segment_sequences};
+use crate::batch::{Layout, check_segment, segment_sequences};
 use crate::gae::gae;
 use policy::{SequenceBatch, SilTargets};
 use protocol::RolloutSegment;
 use protocol::config::SilConfig;
+use protocol::framed::{self, FrameError};
 use rand::RngExt;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+
+/// The replay's file in a run folder.
+pub const REPLAY_FILE: &str = "sil_replay.bin";
+const MAGIC: &[u8; 8] = b"DTSILSIL";
+const FORMAT_VERSION: u32 = 1;
 
 /// Keeps a never-drawn priority above zero, so every stored segment can be drawn again once
 /// the value function has moved.
 const MIN_PRIORITY: f32 = 1e-6;
 
+#[derive(Serialize, Deserialize)]
 struct Entry {
     segment: RolloutSegment,
     /// R_t per step.
@@ -34,10 +48,17 @@ pub struct SilDraw {
     weights: Vec<f32>,
 }
 
+/// What the replay file keeps: everything but the settings.
+#[derive(Serialize, Deserialize, Default)]
+struct Contents {
+    /// Segments of episodes still running, per (actor, env), oldest first.
+    open: BTreeMap<(u32, u32), Vec<RolloutSegment>>,
+    entries: VecDeque<Entry>,
+}
+
 pub struct SilReplay {
     config: SilConfig,
     gamma: f32,
-    /// Segments of episodes still running, per (actor, env), oldest first.
     open: BTreeMap<(u32, u32), Vec<RolloutSegment>>,
     entries: VecDeque<Entry>,
     steps: usize,
@@ -57,6 +78,94 @@ impl SilReplay {
     /// Env steps in the replay.
     pub fn steps(&self) -> usize {
         self.steps
+    }
+
+    /// Writes the replay to `path` atomically.
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        framed::write(path, MAGIC, FORMAT_VERSION, &self.encode()?)
+            .map_err(|e| format!("cannot write the PPO+SIL replay {}: {e}", path.display()))
+    }
+
+    fn encode(&self) -> Result<Vec<u8>, String> {
+        // Serialised through borrowed fields: the replay is tens of MB, not worth a copy.
+        #[derive(Serialize)]
+        struct ContentsRef<'a> {
+            open: &'a BTreeMap<(u32, u32), Vec<RolloutSegment>>,
+            entries: &'a VecDeque<Entry>,
+        }
+        postcard::to_stdvec(&ContentsRef {
+            open: &self.open,
+            entries: &self.entries,
+        })
+        .map_err(|e| format!("cannot encode the PPO+SIL replay: {e}"))
+    }
+
+    /// The replay saved at `path` with these settings: `Ok(None)` when there is no such file,
+    /// an error naming the damage when it cannot be read or does not fit `layout`. A replay
+    /// larger than `config.capacity_steps` loses its oldest segments.
+    pub fn load(
+        path: &Path,
+        config: SilConfig,
+        gamma: f32,
+        layout: &Layout,
+    ) -> Result<Option<SilReplay>, String> {
+        let body = match framed::read(path, MAGIC, FORMAT_VERSION) {
+            Ok(body) => body,
+            Err(FrameError::Io(e)) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(FrameError::Io(e)) => {
+                return Err(format!(
+                    "cannot read the PPO+SIL replay {}: {e}",
+                    path.display()
+                ));
+            }
+            Err(FrameError::Damaged(why)) => {
+                return Err(format!(
+                    "the PPO+SIL replay {} is corrupt ({why})",
+                    path.display()
+                ));
+            }
+        };
+        SilReplay::decode(&body, config, gamma, layout)
+            .map(Some)
+            .map_err(|why| format!("the PPO+SIL replay {} is corrupt ({why})", path.display()))
+    }
+
+    /// A replay from the body of its file, checked against `layout`.
+    pub fn decode(
+        body: &[u8],
+        config: SilConfig,
+        gamma: f32,
+        layout: &Layout,
+    ) -> Result<SilReplay, String> {
+        let contents: Contents = postcard::from_bytes(body).map_err(|_| "undecodable")?;
+        let segments = contents
+            .open
+            .values()
+            .flatten()
+            .chain(contents.entries.iter().map(|e| &e.segment));
+        for segment in segments {
+            check_segment(segment, layout)?;
+        }
+        for entry in &contents.entries {
+            if entry.returns.len() != entry.segment.len() {
+                return Err("a segment's returns do not match its steps".into());
+            }
+            let finite_returns = entry.returns.iter().all(|r| r.is_finite());
+            if !(entry.weight.is_finite() && entry.weight > 0.0 && finite_returns) {
+                return Err(
+                    "a priority is not positive and finite, or a return is not finite".into(),
+                );
+            }
+        }
+        let mut replay = SilReplay {
+            config,
+            gamma,
+            open: contents.open,
+            steps: contents.entries.iter().map(|e| e.segment.len()).sum(),
+            entries: contents.entries,
+        };
+        replay.evict_oldest();
+        Ok(replay)
     }
 
     /// Oh et al. §3.1: store (s_t, a_t, R_t) with R_t = Σ_k γ^(k−t) r_k up to the episode's end.
@@ -114,6 +223,10 @@ impl SilReplay {
                 returns,
             });
         }
+        self.evict_oldest();
+    }
+
+    fn evict_oldest(&mut self) {
         while self.steps > self.config.capacity_steps {
             match self.entries.pop_front() {
                 Some(old) => self.steps -= old.segment.len(),
@@ -284,6 +397,45 @@ mod tests {
         replay.add(0, restarted);
         assert_eq!(replay.steps(), 1);
         assert_eq!(replay.entries[0].returns, vec![1.0]);
+    }
+
+    #[test]
+    fn the_replay_file_keeps_every_segment_and_refuses_damage() {
+        let mut replay = SilReplay::new(config(100), 0.5);
+        replay.add(0, segment(&[0.0, 1.0], &[false, true]));
+        replay.add(1, segment(&[3.0], &[true]));
+        replay.add(1, segment(&[5.0], &[false]));
+        let dir = std::env::temp_dir().join(format!("dtsil-sil-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(REPLAY_FILE);
+        let load = |capacity| SilReplay::load(&path, config(capacity), 0.5, &LAYOUT);
+        assert!(load(100).unwrap().is_none(), "no file yet");
+        replay.save(&path).unwrap();
+        let back = load(100).unwrap().unwrap();
+        assert_eq!(back.steps(), 3);
+        let returns = |r: &SilReplay| -> Vec<Vec<f32>> {
+            r.entries.iter().map(|e| e.returns.clone()).collect()
+        };
+        assert_eq!(returns(&back), returns(&replay));
+        assert_eq!(back.open, replay.open, "the running episode goes on");
+        // Smaller capacity now: the oldest segment leaves.
+        assert_eq!(returns(&load(1).unwrap().unwrap()), vec![vec![3.0]]);
+        // A layout the segments do not fit (another env or config).
+        let wider = Layout {
+            feature_dim: 2,
+            ..LAYOUT
+        };
+        let e = SilReplay::load(&path, config(100), 0.5, &wider)
+            .err()
+            .unwrap();
+        assert!(e.contains("is corrupt (per-step fields"), "{e}");
+        let mut bytes = std::fs::read(&path).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        let e = load(100).err().unwrap();
+        assert!(e.contains("corrupt") && e.contains("checksum"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

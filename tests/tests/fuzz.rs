@@ -1,7 +1,7 @@
 //! Fuzzing of every decoder that reads what another process or a disk gives: IPC messages
 //! (episodes, buffer requests and answers, rollouts, weights), the buffer's log records and
-//! snapshots, the actors' outbox files, learner and trainer checkpoints, framed files and
-//! experiment configs. Each takes `FUZZ_INPUTS` inputs (default 100,000 in the test suite;
+//! snapshots, the actors' outbox files, learner and trainer checkpoints, PPO+SIL's replay
+//! file, framed files and experiment configs. Each takes `FUZZ_INPUTS` inputs (default 100,000 in the test suite;
 //! `deploy/fuzz.sh` runs 1,000,000 each, optimised): mutations of
 //! valid ones (bit flips, odd bytes, cuts, insertions, repeats, huge length prefixes) with
 //! their checksums made right again half of the time so that decoding goes past them, and
@@ -13,8 +13,9 @@ use buffer_service::ledger::Ledger;
 use buffer_service::persist::{self, Snapshot};
 use buffer_service::sampling;
 use learner::batch::{Layout, check_segment};
+use learner::sil::SilReplay;
 use policy::{PolicyConfig, PpoHyper, Trainer};
-use protocol::config::{BufferConfig, ExperimentConfig};
+use protocol::config::{BufferConfig, ExperimentConfig, SilConfig};
 use protocol::{
     Action, ActorLedger, BufferRequest, BufferResponse, Demo, DemoMode, Embedding, Episode,
     EpisodeHeader, Rollout, RolloutSegment, Stats, Step, Weights, codec, framed,
@@ -318,14 +319,19 @@ fn ipc_buffer_requests_and_answers() {
     });
 }
 
-#[test]
-fn ipc_rollouts() {
-    let layout = Layout {
-        feature_dim: 3,
-        demo_len: 2,
-        hidden: 4,
-    };
-    let segment = |n: usize| RolloutSegment {
+const ROLLOUT_LAYOUT: Layout = Layout {
+    feature_dim: 3,
+    demo_len: 2,
+    hidden: 4,
+};
+
+/// A segment of `n` steps that fits [`ROLLOUT_LAYOUT`], its episode ending at the last one.
+fn segment(n: usize) -> RolloutSegment {
+    let mut dones = vec![false; n];
+    if let Some(last) = dones.last_mut() {
+        *last = true;
+    }
+    RolloutSegment {
         env: 1,
         h0: vec![0.0; 4],
         chunks: vec![vec![0.5; 6]],
@@ -336,10 +342,15 @@ fn ipc_rollouts() {
         actions: vec![2; n],
         log_probs: vec![-1.0; n],
         values: vec![0.5; n],
-        rewards: vec![0.0; n],
-        dones: vec![false; n],
+        rewards: vec![1.0; n],
+        dones,
         bootstrap_value: 0.1,
-    };
+    }
+}
+
+#[test]
+fn ipc_rollouts() {
+    let layout = ROLLOUT_LAYOUT;
     let seeds: Vec<Vec<u8>> = [0, 1, 5]
         .iter()
         .map(|&n| {
@@ -426,6 +437,28 @@ fn learner_checkpoints() {
     std::fs::remove_dir_all(&dir).unwrap();
     fuzz("framed file", &[file], repair_frame, |b| {
         framed::parse(b, b"DTSILLRN", 2).is_ok_and(|body| learner::checkpoint::decode(body).is_ok())
+    });
+}
+
+#[test]
+fn ppo_sil_replay_files() {
+    let mut replay = SilReplay::new(SilConfig::default(), 0.9);
+    for n in [3, 1, 4] {
+        replay.add(0, segment(n));
+    }
+    let mut running = segment(2);
+    running.dones = vec![false; 2];
+    replay.add(1, running);
+    let dir = std::env::temp_dir().join(format!("dtsil-fuzz-sil-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(learner::sil::REPLAY_FILE);
+    replay.save(&path).unwrap();
+    let file = std::fs::read(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    fuzz("sil replay", &[file], repair_frame, |b| {
+        framed::parse(b, b"DTSILSIL", 1).is_ok_and(|body| {
+            SilReplay::decode(body, SilConfig::default(), 0.9, &ROLLOUT_LAYOUT).is_ok()
+        })
     });
 }
 

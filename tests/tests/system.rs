@@ -192,6 +192,19 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
         "{stderr}"
     );
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+
+    // Continued, the run's learner resumes with the replay it had, not an empty one.
+    assert!(dir.join("sil_replay.bin").exists());
+    let before = *replay.last().unwrap();
+    dtsil_run(&run, &dir, &["--algo", "ppo-sil", "--steps", "26000"]);
+    let continued = metrics(&dir);
+    let first_after = continued[lines.len()]["sil_replay_steps"].as_u64().unwrap();
+    assert!(
+        first_after >= before,
+        "{before} steps before, {first_after} after"
+    );
+    let log = fs::read_to_string(dir.join("learner.log")).unwrap();
+    assert!(log.contains("PPO+SIL replay of"), "{log}");
     assert!(no_process_of(&run));
     assert!(leftover_ipc_files(&run).is_empty());
 }
