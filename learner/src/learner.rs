@@ -582,11 +582,11 @@ impl Learner<'_> {
 /// empty. A damaged replay file is set aside with a warning: the replay is past experience,
 /// which refills, not something the run cannot go on without.
 fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>) -> SilReplay {
-    let (sil, gamma) = (config.sil.clone(), config.ppo.gamma);
+    let (settings, gamma) = (config.sil.clone(), config.ppo.gamma);
     let Some(path) = resume.map(|checkpoint| checkpoint.with_file_name(sil::REPLAY_FILE)) else {
-        return SilReplay::new(sil, gamma);
+        return SilReplay::new(settings, gamma);
     };
-    match SilReplay::load(&path, sil.clone(), gamma, layout) {
+    match SilReplay::load(&path, settings.clone(), gamma, layout) {
         Ok(Some(replay)) => {
             tracing::info!(
                 "PPO+SIL replay of {} env steps read from {}",
@@ -597,16 +597,18 @@ fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>
         }
         Ok(None) => {
             tracing::warn!("no PPO+SIL replay at {}: it starts empty", path.display());
-            SilReplay::new(sil, gamma)
+            SilReplay::new(settings, gamma)
         }
         Err(error) => {
             let aside = path.with_extension("bin.damaged");
-            let _ = std::fs::rename(&path, &aside);
-            tracing::warn!(
-                "{error}: set aside as {}, the replay starts empty",
-                aside.display()
-            );
-            SilReplay::new(sil, gamma)
+            match std::fs::rename(&path, &aside) {
+                Ok(()) => tracing::warn!(
+                    "{error}: set aside as {}; the replay starts empty",
+                    aside.display()
+                ),
+                Err(_) => tracing::warn!("{error}; the replay starts empty"),
+            }
+            SilReplay::new(settings, gamma)
         }
     }
 }

@@ -48,19 +48,17 @@ pub struct SilDraw {
     weights: Vec<f32>,
 }
 
-/// What the replay file keeps: everything but the settings.
-#[derive(Serialize, Deserialize, Default)]
-struct Contents {
+/// The replay file keeps the segments; settings and the step count come from the loader.
+#[derive(Serialize, Deserialize)]
+pub struct SilReplay {
+    #[serde(skip)]
+    config: SilConfig,
+    #[serde(skip)]
+    gamma: f32,
     /// Segments of episodes still running, per (actor, env), oldest first.
     open: BTreeMap<(u32, u32), Vec<RolloutSegment>>,
     entries: VecDeque<Entry>,
-}
-
-pub struct SilReplay {
-    config: SilConfig,
-    gamma: f32,
-    open: BTreeMap<(u32, u32), Vec<RolloutSegment>>,
-    entries: VecDeque<Entry>,
+    #[serde(skip)]
     steps: usize,
 }
 
@@ -87,17 +85,7 @@ impl SilReplay {
     }
 
     fn encode(&self) -> Result<Vec<u8>, String> {
-        // Serialised through borrowed fields: the replay is tens of MB, not worth a copy.
-        #[derive(Serialize)]
-        struct ContentsRef<'a> {
-            open: &'a BTreeMap<(u32, u32), Vec<RolloutSegment>>,
-            entries: &'a VecDeque<Entry>,
-        }
-        postcard::to_stdvec(&ContentsRef {
-            open: &self.open,
-            entries: &self.entries,
-        })
-        .map_err(|e| format!("cannot encode the PPO+SIL replay: {e}"))
+        postcard::to_stdvec(self).map_err(|e| format!("cannot encode the PPO+SIL replay: {e}"))
     }
 
     /// The replay saved at `path` with these settings: `Ok(None)` when there is no such file,
@@ -137,16 +125,16 @@ impl SilReplay {
         gamma: f32,
         layout: &Layout,
     ) -> Result<SilReplay, String> {
-        let contents: Contents = postcard::from_bytes(body).map_err(|_| "undecodable")?;
-        let segments = contents
+        let mut replay: SilReplay = postcard::from_bytes(body).map_err(|_| "undecodable")?;
+        let segments = replay
             .open
             .values()
             .flatten()
-            .chain(contents.entries.iter().map(|e| &e.segment));
+            .chain(replay.entries.iter().map(|e| &e.segment));
         for segment in segments {
             check_segment(segment, layout)?;
         }
-        for entry in &contents.entries {
+        for entry in &replay.entries {
             if entry.returns.len() != entry.segment.len() {
                 return Err("a segment's returns do not match its steps".into());
             }
@@ -157,13 +145,9 @@ impl SilReplay {
                 );
             }
         }
-        let mut replay = SilReplay {
-            config,
-            gamma,
-            open: contents.open,
-            steps: contents.entries.iter().map(|e| e.segment.len()).sum(),
-            entries: contents.entries,
-        };
+        replay.config = config;
+        replay.gamma = gamma;
+        replay.steps = replay.entries.iter().map(|e| e.segment.len()).sum();
         replay.evict_oldest();
         Ok(replay)
     }
