@@ -219,6 +219,9 @@ struct Progress {
     wall_s: f64,
     /// Env steps the buffer held when the supervisor first asked (a continued run's).
     steps_at_start: Option<u64>,
+    /// The best return in the metrics file so far and the env steps of its first line: the
+    /// moment of a best an earlier start of a continued run reached.
+    metrics_best: Option<(f64, u64)>,
     /// Restarts of all members so far.
     restarts: u64,
 }
@@ -350,7 +353,8 @@ fn progress_line(s: &Stats, p: &Progress, imitates: bool) -> String {
     line
 }
 
-/// Counts the learner's updates from the new lines of its metrics file.
+/// Counts the learner's updates, and notes when its best return first rose, from the new
+/// lines of its metrics file.
 fn read_updates(run_dir: &Path, p: &mut Progress) {
     let Ok(mut f) = fs::File::open(run_dir.join(crate::learner::METRICS_FILE)) else {
         return;
@@ -365,10 +369,16 @@ fn read_updates(run_dir: &Path, p: &mut Progress) {
     // Only whole lines count; a half-written last line is read next time.
     let whole = text.rfind('\n').map_or(0, |i| i + 1);
     for line in text[..whole].lines() {
-        if let Ok(v) = serde_json::from_str::<Value>(line)
-            && let Some(u) = v["updates"].as_u64()
-        {
+        let Ok(v) = serde_json::from_str::<Value>(line) else {
+            continue;
+        };
+        if let Some(u) = v["updates"].as_u64() {
             p.updates = u;
+        }
+        if let (Some(best), Some(steps)) = (v["best_return"].as_f64(), v["env_steps"].as_u64())
+            && p.metrics_best.is_none_or(|(b, _)| best > b)
+        {
+            p.metrics_best = Some((best, steps));
         }
     }
     p.metrics_offset += whole as u64;
@@ -434,6 +444,25 @@ fn stop_all_and_read(plan: &Plan, members: &mut [Member], progress: &Progress) -
     stats.or_else(|| progress.stats.clone())
 }
 
+/// Env steps and wall seconds (of this start) at which the run first had its final best
+/// return `best`. Both the supervisor's polls and the learner's metrics see a new best a
+/// little after it happened, so the earlier of the two counts; a best that an earlier start
+/// of a continued run reached has steps from the metrics and no wall time of this start.
+fn when_best_reached(p: &Progress, best: Option<f64>) -> (Option<u64>, Option<f64>) {
+    let from_metrics = p
+        .metrics_best
+        .filter(|&(b, _)| best.is_some_and(|best| b >= best))
+        .map(|(_, steps)| steps);
+    let steps = match (p.steps_to_best, from_metrics) {
+        (Some(polled), Some(logged)) => Some(polled.min(logged)),
+        (polled, logged) => polled.or(logged),
+    };
+    let before_this_start = steps
+        .zip(p.steps_at_start)
+        .is_some_and(|(steps, start)| steps < start);
+    (steps, p.wall_to_best.filter(|_| !before_this_start))
+}
+
 fn summarize(
     plan: &Plan,
     end: End,
@@ -442,6 +471,8 @@ fn summarize(
     members: &[Member],
 ) -> Value {
     let steps = stats.map_or(0, |s| s.steps);
+    let best = stats.and_then(|s| s.best.map(|b| b.ret));
+    let (steps_to_best, wall_s_to_best) = when_best_reached(p, best);
     let restarts: serde_json::Map<String, Value> = members
         .iter()
         .map(|m| (m.role.name(), m.restarts.into()))
@@ -451,9 +482,9 @@ fn summarize(
         "wall_s": p.wall_s,
         "env_steps_at_start": p.steps_at_start,
         "env_steps_per_s": steps.saturating_sub(p.steps_at_start.unwrap_or(0)) as f64 / p.wall_s.max(1e-9),
-        "best_return": stats.and_then(|s| s.best.map(|b| b.ret)),
-        "steps_to_best": p.steps_to_best,
-        "wall_s_to_best": p.wall_to_best,
+        "best_return": best,
+        "steps_to_best": steps_to_best,
+        "wall_s_to_best": wall_s_to_best,
         "avg_return_last40": stats.and_then(|s| s.avg_return_last40),
         "imitation_success_last40": stats.and_then(|s| s.imitation_success_last40),
         "distinct_embeddings": stats.map(|s| s.entries),
@@ -482,5 +513,54 @@ fn plot(plan: &Plan) {
         .status();
     if !matches!(status, Ok(s) if s.success()) {
         tracing::warn!("could not draw {}", out.display());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_of_an_earlier_start_keeps_its_moment() {
+        // A fresh run: the poll saw the best at 5,000, the metrics at 6,144.
+        let fresh = Progress {
+            steps_at_start: Some(100),
+            steps_to_best: Some(5_000),
+            wall_to_best: Some(4.0),
+            metrics_best: Some((8.0, 6_144)),
+            ..Progress::default()
+        };
+        assert_eq!(
+            when_best_reached(&fresh, Some(8.0)),
+            (Some(5_000), Some(4.0))
+        );
+        // Continued at 2M with the best from 500k: the first poll sees it at once.
+        let continued = Progress {
+            steps_at_start: Some(2_000_000),
+            steps_to_best: Some(2_000_000),
+            wall_to_best: Some(1.0),
+            metrics_best: Some((800.0, 500_000)),
+            ..Progress::default()
+        };
+        assert_eq!(
+            when_best_reached(&continued, Some(800.0)),
+            (Some(500_000), None)
+        );
+        // A better return found after the continuation: this start's moment.
+        let improved = Progress {
+            steps_to_best: Some(2_400_000),
+            wall_to_best: Some(300.0),
+            metrics_best: Some((1_100.0, 2_401_024)),
+            ..continued
+        };
+        assert_eq!(
+            when_best_reached(&improved, Some(1_100.0)),
+            (Some(2_400_000), Some(300.0))
+        );
+        // Metrics behind the final best (its line not written yet): the poll alone.
+        assert_eq!(
+            when_best_reached(&improved, Some(1_200.0)),
+            (Some(2_400_000), Some(300.0))
+        );
     }
 }

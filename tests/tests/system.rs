@@ -196,7 +196,9 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
     // Continued, the run's learner resumes with the replay it had, not an empty one.
     assert!(dir.join("sil_replay.bin").exists());
     let before = *replay.last().unwrap();
-    dtsil_run(&run, &dir, &["--algo", "ppo-sil", "--steps", "26000"]);
+    let first: Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let second = dtsil_run(&run, &dir, &["--algo", "ppo-sil", "--steps", "26000"]);
     let continued = metrics(&dir);
     let first_after = continued[lines.len()]["sil_replay_steps"].as_u64().unwrap();
     assert!(
@@ -205,6 +207,12 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
     );
     let log = fs::read_to_string(dir.join("learner.log")).unwrap();
     assert!(log.contains("PPO+SIL replay of"), "{log}");
+    // A best the first start reached keeps its moment, with no wall time of the second.
+    if second["best_return"] == first["best_return"] {
+        let at = second["steps_to_best"].as_u64().unwrap();
+        assert!(at < second["env_steps_at_start"].as_u64().unwrap(), "{second}");
+        assert!(second["wall_s_to_best"].is_null(), "{second}");
+    }
     assert!(no_process_of(&run));
     assert!(leftover_ipc_files(&run).is_empty());
 }
