@@ -210,7 +210,10 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
     // A best the first start reached keeps its moment, with no wall time of the second.
     if second["best_return"] == first["best_return"] {
         let at = second["steps_to_best"].as_u64().unwrap();
-        assert!(at < second["env_steps_at_start"].as_u64().unwrap(), "{second}");
+        assert!(
+            at < second["env_steps_at_start"].as_u64().unwrap(),
+            "{second}"
+        );
         assert!(second["wall_s_to_best"].is_null(), "{second}");
     }
     assert!(no_process_of(&run));
