@@ -97,6 +97,8 @@ impl SilReplay {
         gamma: f32,
         layout: &Layout,
     ) -> Result<Option<SilReplay>, String> {
+        let corrupt =
+            |why: &str| format!("the PPO+SIL replay {} is corrupt ({why})", path.display());
         let body = match framed::read(path, MAGIC, FORMAT_VERSION) {
             Ok(body) => body,
             Err(FrameError::Io(e)) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -106,16 +108,11 @@ impl SilReplay {
                     path.display()
                 ));
             }
-            Err(FrameError::Damaged(why)) => {
-                return Err(format!(
-                    "the PPO+SIL replay {} is corrupt ({why})",
-                    path.display()
-                ));
-            }
+            Err(FrameError::Damaged(why)) => return Err(corrupt(&why)),
         };
         SilReplay::decode(&body, config, gamma, layout)
             .map(Some)
-            .map_err(|why| format!("the PPO+SIL replay {} is corrupt ({why})", path.display()))
+            .map_err(|why| corrupt(&why))
     }
 
     /// A replay from the body of its file, checked against `layout`.
