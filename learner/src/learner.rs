@@ -600,7 +600,7 @@ fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>
             SilReplay::new(settings, gamma)
         }
         Err(error) => {
-            let aside = path.with_extension("bin.damaged");
+            let aside = path.with_extension("bin.corrupt");
             match std::fs::rename(&path, &aside) {
                 Ok(()) => tracing::warn!(
                     "{error}: set aside as {}; the replay starts empty",
@@ -648,7 +648,7 @@ mod tests {
         let replay = open_replay(&config, &layout, Some(&checkpoint));
         assert_eq!(replay.steps(), 0);
         assert!(!file.exists());
-        let aside = std::fs::read(dir.join("sil_replay.bin.damaged")).unwrap();
+        let aside = std::fs::read(dir.join("sil_replay.bin.corrupt")).unwrap();
         assert_eq!(aside, b"not a replay", "kept for a look");
         // No replay next to the checkpoint: empty too.
         assert_eq!(open_replay(&config, &layout, Some(&checkpoint)).steps(), 0);
