@@ -89,8 +89,7 @@ impl Store {
                 // The log holds every episode: a damaged snapshot is set aside and the
                 // buffer rebuilt from the whole log.
                 Err(SnapshotError::Damaged(why)) => {
-                    let aside = dir.join(format!("{SNAPSHOT_FILE}.corrupt"));
-                    fs::rename(&snapshot_path, &aside).map_err(io_error(
+                    let aside = framed::set_aside(&snapshot_path).map_err(io_error(
                         &snapshot_path,
                         "cannot move aside the corrupt snapshot",
                     ))?;

@@ -14,7 +14,7 @@ use protocol::config::ExperimentConfig;
 use protocol::seed::{self, stream};
 use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
 use protocol::{
-    BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec,
+    BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec, framed,
 };
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
@@ -600,9 +600,8 @@ fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>
             SilReplay::new(settings, gamma)
         }
         Err(error) => {
-            let aside = path.with_extension("bin.corrupt");
-            match std::fs::rename(&path, &aside) {
-                Ok(()) => tracing::warn!(
+            match framed::set_aside(&path) {
+                Ok(aside) => tracing::warn!(
                     "{error}: set aside as {}; the replay starts empty",
                     aside.display()
                 ),

@@ -10,7 +10,7 @@
 
 use std::fs;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const HEADER_LEN: usize = 24;
 
@@ -88,6 +88,16 @@ pub enum FrameError {
 pub fn read(path: &Path, magic: &[u8; 8], version: u32) -> Result<Vec<u8>, FrameError> {
     let bytes = fs::read(path).map_err(FrameError::Io)?;
     parse(&bytes, magic, version).map(<[u8]>::to_vec)
+}
+
+/// Moves a damaged framed file out of the way of the next write as `<its name>.corrupt`,
+/// kept for a look, and says where it went.
+pub fn set_aside(path: &Path) -> std::io::Result<PathBuf> {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".corrupt");
+    let aside = PathBuf::from(name);
+    fs::rename(path, &aside)?;
+    Ok(aside)
 }
 
 /// The body of a framed file's bytes, checking magic, version, length and checksum.
