@@ -60,7 +60,13 @@ fn every_episode_of_two_publishers_is_ingested_and_the_probe_agrees() {
     let ipc = leftover_ipc_files(&run);
     assert!(!ipc.is_empty());
     for file in &ipc {
-        let mode = fs::metadata(file).unwrap().permissions().mode();
+        // iceoryx2 removes files of nodes and ports that have ended while this looks, so a
+        // file listed a moment ago may be gone: a removed file leaves nothing to read.
+        let mode = match fs::metadata(file) {
+            Ok(meta) => meta.permissions().mode(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => panic!("{}: {e}", file.display()),
+        };
         assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", file.display());
     }
 
