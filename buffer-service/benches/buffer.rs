@@ -3,7 +3,7 @@
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::sampling;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use protocol::config::BufferConfig;
+use experiment::config::BufferConfig;
 use protocol::{Action, Embedding, Episode, EpisodeHeader, Step};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -4,7 +4,7 @@
 use crate::buffer::TrajectoryBuffer;
 use crate::ledger::Ledger;
 use crate::sampling;
-use protocol::config::BufferConfig;
+use experiment::config::BufferConfig;
 use protocol::{BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

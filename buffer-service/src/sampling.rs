@@ -2,7 +2,7 @@
 //! Appendix I's schedule), and the trajectory windows for Eq. 3's supervised loss.
 
 use crate::buffer::TrajectoryBuffer;
-use protocol::config::{BufferConfig, SwitchRule};
+use experiment::config::{BufferConfig, SwitchRule};
 use protocol::{Demo, DemoMode, SlWindow};
 use rand::{Rng, RngExt};
 

@@ -3,7 +3,7 @@
 
 use crate::core::BufferCore;
 use crate::persist::Store;
-use protocol::config::BufferConfig;
+use experiment::config::BufferConfig;
 use protocol::services::Endpoint;
 use protocol::{BufferRequest, BufferResponse, Episode, RunId, codec};
 use std::path::Path;

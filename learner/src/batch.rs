@@ -2,7 +2,7 @@
 //! sequences with their targets (Eq. 2), buffer windows become SL sequences (Eq. 3).
 
 use crate::gae::gae;
-use actor::env::Env;
+use envs::Env;
 use policy::{PpoTargets, SequenceBatch};
 use protocol::{Action, RolloutSegment, SlWindow};
 
@@ -217,7 +217,7 @@ fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use actor::env::make_env;
+    use envs::make_env;
     use protocol::Embedding;
 
     const LAYOUT: Layout = Layout {

@@ -8,9 +8,10 @@
 use crate::count_bonus::VisitCounts;
 use crate::schedule::BetaSchedule;
 use protocol::framed::{self, FrameError};
+use protocol::run_folder::previous;
 use serde::{Deserialize, Serialize};
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"DTSILLRN";
 const FORMAT_VERSION: u32 = 2;
@@ -27,13 +28,6 @@ pub struct LearnerState {
     pub steps_trained: u64,
     /// N(e) of the count bonus (empty unless the algo has one).
     pub visits: VisitCounts,
-}
-
-/// The previous checkpoint, kept next to `path` as `<path>.prev`.
-pub fn previous(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_owned();
-    name.push(".prev");
-    path.with_file_name(name)
 }
 
 /// Writes `state` to `path` atomically; the checkpoint it replaces, if intact, becomes

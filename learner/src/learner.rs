@@ -6,13 +6,14 @@ use crate::checkpoint::{self, LearnerState};
 use crate::metrics::MetricsLog;
 use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
-use actor::env::{ActionSpace, Env, make_env};
+use envs::{ActionSpace, Env, make_env};
 use policy::{
     Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
 };
-use protocol::config::ExperimentConfig;
-use protocol::seed::{self, stream};
+use experiment::config::ExperimentConfig;
+use experiment::seed::{self, stream};
 use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
+use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
 use protocol::{
     BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec, framed,
 };
@@ -28,8 +29,6 @@ const IPC_TIMEOUT: Duration = Duration::from_secs(60);
 /// Async mode: how long a request to the buffer may take before the learner goes on without
 /// it (SL batches left out, the last statistics reported) until the next update.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
-pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
-pub const METRICS_FILE: &str = "metrics.jsonl";
 
 /// A segment waiting for an update, with the actor and the weight version that acted.
 struct Queued {

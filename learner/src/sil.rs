@@ -15,7 +15,7 @@ use crate::batch::{Layout, check_segment, segment_sequences};
 use crate::gae::gae;
 use policy::{SequenceBatch, SilTargets};
 use protocol::RolloutSegment;
-use protocol::config::SilConfig;
+use experiment::config::SilConfig;
 use protocol::framed::{self, FrameError};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};

@@ -3,16 +3,14 @@
 //! Every message travels as bytes behind an envelope ([`codec`]) carrying the protocol
 //! version, so a process of another version, or garbage, is recognised and rejected.
 
-pub mod cli;
 pub mod codec;
-pub mod config;
 pub mod embedding;
 pub mod episode;
 pub mod framed;
 pub mod messages;
 pub mod rollout;
 pub mod run;
-pub mod seed;
+pub mod run_folder;
 pub mod services;
 
 pub use codec::PROTOCOL_VERSION;

@@ -15,7 +15,7 @@ use buffer_service::sampling;
 use learner::batch::{Layout, check_segment};
 use learner::sil::SilReplay;
 use policy::{PolicyConfig, PpoHyper, Trainer};
-use protocol::config::{BufferConfig, ExperimentConfig, SilConfig};
+use experiment::config::{BufferConfig, ExperimentConfig, SilConfig};
 use protocol::{
     Action, ActorLedger, BufferRequest, BufferResponse, Demo, DemoMode, Embedding, Episode,
     EpisodeHeader, Rollout, RolloutSegment, Stats, Step, Weights, codec, framed,

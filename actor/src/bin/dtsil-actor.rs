@@ -3,9 +3,9 @@
 //! Errors print one line on stderr; the exit code is 2 for a wrong command line and 1 for
 //! anything else.
 
-use actor::env::{ENV_NAMES, Env, make_env};
-use actor::render;
-use actor::replay::{Replay, ReplayStep, parse_actions, replay};
+use envs::{ENV_NAMES, Env, make_env};
+use envs::render;
+use envs::replay::{Replay, ReplayStep, parse_actions, replay};
 use clap::{Args, Parser, Subcommand};
 use protocol::Action;
 use std::io::{self, Write};
@@ -140,9 +140,9 @@ fn command_line_error(e: clap::Error) -> ExitCode {
 }
 
 fn run_command(args: RunArgs) -> Result<(), String> {
-    protocol::cli::init_logging();
+    experiment::report::init_logging();
     let config =
-        protocol::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
+        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
     actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
 }
 

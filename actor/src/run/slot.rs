@@ -2,7 +2,7 @@
 //! its demonstration, the policy's GRU state, the episode and the rollout segment so far.
 
 use super::follower::{DemoFollower, FollowRules};
-use crate::env::Env;
+use envs::Env;
 use protocol::{Action, DemoMode, Embedding, Episode, EpisodeHeader, RolloutSegment, Step};
 use rand_chacha::ChaCha8Rng;
 

@@ -5,9 +5,10 @@ use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::core::BufferCore;
 use buffer_service::{jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
-use protocol::config::ExperimentConfig;
+use experiment::config::ExperimentConfig;
 use protocol::services::{self, Endpoint};
-use protocol::{Embedding, RunId, cli};
+use experiment::report as cli;
+use protocol::{Embedding, RunId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -118,7 +119,7 @@ fn main() -> ExitCode {
         } => {
             let config = config.load()?;
             let data_dir =
-                data_dir.unwrap_or_else(|| Path::new("runs").join(run.as_str()).join("buffer"));
+                data_dir.unwrap_or_else(|| Path::new("runs").join(run.as_str()).join(protocol::run_folder::BUFFER_DIR));
             service::serve(&run, config.buffer, &data_dir)
         }
         Command::Ingest {

@@ -3,7 +3,8 @@
 use buffer_service::report;
 use clap::{Parser, Subcommand};
 use protocol::services::{BufferClient, Endpoint};
-use protocol::{BufferRequest, BufferResponse, Embedding, RunId, cli};
+use experiment::report as cli;
+use protocol::{BufferRequest, BufferResponse, Embedding, RunId};
 use std::io::Write;
 use std::process::ExitCode;
 use std::time::Duration;

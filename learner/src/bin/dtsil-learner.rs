@@ -2,8 +2,9 @@
 //! actors after every update.
 
 use clap::Parser;
-use protocol::config::ExperimentConfig;
-use protocol::{RunId, cli};
+use experiment::config::ExperimentConfig;
+use experiment::report as cli;
+use protocol::{RunId};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

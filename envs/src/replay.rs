@@ -1,7 +1,7 @@
 //! Replaying a list of actions from a seeded reset: to check a map, a demonstration or a
 //! claim about the best return by hand.
 
-use crate::env::{Env, StepError};
+use crate::{Env, StepError};
 use protocol::{Action, Embedding};
 use serde::Serialize;
 use serde_json::{Value, json};

@@ -4,7 +4,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use learner::plot::{PANEL_HEIGHT, PANEL_WIDTH, TITLE_HEIGHT, curve_colour};
+use tools::plot::{PANEL_HEIGHT, PANEL_WIDTH, TITLE_HEIGHT, curve_colour};
 
 fn scratch_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("dtsil-plot-cli-{}-{name}", std::process::id()));

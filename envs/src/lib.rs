@@ -5,17 +5,20 @@
 //! gives the same things to its callers: a seeded reset that includes the domain's random
 //! warm-up (the "Stochasticity" row of Table 3), steps that report the state embedding e_t
 //! (§3.1), the float features the policy sees for an embedding, an optional observation
-//! tensor (Atari frames), a time limit, and pictures.
+//! tensor (Atari frames), a time limit, and pictures ([`render`]); [`replay`] runs a list of
+//! actions from a seeded reset.
 
 pub mod grid;
 pub mod key_door_treasure;
+pub mod render;
+pub mod replay;
 mod map;
 pub mod search;
 pub mod toy_montezuma;
 
 pub use map::{MapError, MapProblem, MapSource};
 
-use crate::render::{self, Canvas};
+use crate::render::Canvas;
 use protocol::{Action, Embedding};
 use std::fmt;
 use std::path::{Path, PathBuf};

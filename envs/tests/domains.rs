@@ -1,8 +1,8 @@
 //! The grid domains behave as the paper (§4.2, §4.3, Table 3) and the map files specify.
 
-use actor::env::grid::{Cell, GridEnv, Pos};
-use actor::env::search::search;
-use actor::env::{
+use envs::grid::{Cell, GridEnv, Pos};
+use envs::search::search;
+use envs::{
     ActionSpace, Env, EnvError, MapSource, StepError, key_door_treasure, make_env, toy_montezuma,
 };
 use protocol::{Action, Embedding};

@@ -12,8 +12,8 @@ use std::sync::Arc;
 
 pub const NAME: &str = "key-door-treasure";
 
-/// The map of the paper, as `/work/shared/envs/key_door_treasure.txt` gives it.
-pub const MAP: &str = include_str!("../../maps/key_door_treasure.txt");
+/// The map of the paper (`envs/maps/key_door_treasure.txt`).
+pub const MAP: &str = include_str!("../maps/key_door_treasure.txt");
 
 pub static DOMAIN: Domain = Domain {
     name: NAME,

@@ -1,7 +1,7 @@
 //! Pictures show the map in the paper's colours and the trajectories over it.
 
-use actor::env::{Env, key_door_treasure, toy_montezuma};
-use actor::render::{self, ObjectKind, Tile};
+use envs::{Env, key_door_treasure, toy_montezuma};
+use envs::render::{self, ObjectKind, Tile};
 use image::Rgb;
 use protocol::{Action, Embedding};
 

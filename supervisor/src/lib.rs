@@ -7,9 +7,9 @@
 //! restarted buffer service restores its snapshot and log. A run folder that already holds
 //! a checkpoint and a buffer is continued the same way.
 
-use protocol::config::ExperimentConfig;
+use experiment::config::ExperimentConfig;
 use protocol::services::{self, Endpoint};
-use protocol::{BufferRequest, BufferResponse, RunId, Stats};
+use protocol::{BufferRequest, BufferResponse, RunId, Stats, run_folder};
 use serde_json::{Value, json};
 use std::collections::VecDeque;
 use std::fs;
@@ -74,7 +74,7 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
     let dir = &plan.run_dir;
     fs::create_dir_all(dir)
         .map_err(|e| format!("cannot create run folder {}: {e}", dir.display()))?;
-    let config_path = dir.join("config.toml");
+    let config_path = dir.join(run_folder::CONFIG_FILE);
     let text = toml_text(&plan.config)?;
     fs::write(&config_path, text)
         .map_err(|e| format!("cannot write {}: {e}", config_path.display()))?;
@@ -106,7 +106,7 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
     read_updates(&plan.run_dir, &mut progress);
     clean_up(&plan.run);
     let summary = summarize(plan, end, &progress, final_stats.as_ref(), &members);
-    let summary_path = dir.join("summary.json");
+    let summary_path = dir.join(run_folder::SUMMARY_FILE);
     fs::write(&summary_path, format!("{:#}\n", summary))
         .map_err(|e| format!("cannot write {}: {e}", summary_path.display()))?;
     plot(plan);
@@ -129,7 +129,7 @@ fn toml_text(config: &ExperimentConfig) -> Result<String, String> {
 fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
     let dir = &plan.run_dir;
     let run = plan.run.as_str().to_owned();
-    let config = dir.join("config.toml").to_string_lossy().into_owned();
+    let config = dir.join(run_folder::CONFIG_FILE).to_string_lossy().into_owned();
     let common = ["--run".to_owned(), run, "--config".to_owned(), config];
     let (bin, args): (&str, Vec<String>) = match role {
         Role::Buffer => (
@@ -139,7 +139,7 @@ fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
                 common.to_vec(),
                 vec![
                     "--data-dir".to_owned(),
-                    dir.join("buffer").to_string_lossy().into_owned(),
+                    dir.join(run_folder::BUFFER_DIR).to_string_lossy().into_owned(),
                 ],
             ]
             .concat(),
@@ -147,8 +147,8 @@ fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
         Role::Learner => {
             let mut args = common.to_vec();
             args.extend(["--run-dir".to_owned(), dir.to_string_lossy().into_owned()]);
-            let checkpoint = dir.join(crate::learner::CHECKPOINT_FILE);
-            if checkpoint.exists() || crate::checkpoint::previous(&checkpoint).exists() {
+            let checkpoint = dir.join(run_folder::CHECKPOINT_FILE);
+            if checkpoint.exists() || run_folder::previous(&checkpoint).exists() {
                 args.extend([
                     "--resume".to_owned(),
                     checkpoint.to_string_lossy().into_owned(),
@@ -356,7 +356,7 @@ fn progress_line(s: &Stats, p: &Progress, imitates: bool) -> String {
 /// Counts the learner's updates, and notes when its best return first rose, from the new
 /// lines of its metrics file.
 fn read_updates(run_dir: &Path, p: &mut Progress) {
-    let Ok(mut f) = fs::File::open(run_dir.join(crate::learner::METRICS_FILE)) else {
+    let Ok(mut f) = fs::File::open(run_dir.join(run_folder::METRICS_FILE)) else {
         return;
     };
     if f.seek(SeekFrom::Start(p.metrics_offset)).is_err() {
@@ -503,8 +503,8 @@ fn summarize(
 }
 
 fn plot(plan: &Plan) {
-    let metrics = plan.run_dir.join(crate::learner::METRICS_FILE);
-    let out = plan.run_dir.join("curves.png");
+    let metrics = plan.run_dir.join(run_folder::METRICS_FILE);
+    let out = plan.run_dir.join(run_folder::CURVES_FILE);
     let status = Command::new(plan.bin_dir.join("dtsil-plot"))
         .args(["curves", "--out"])
         .arg(&out)

@@ -1,11 +1,11 @@
-//! Behaviour of `learner::plot`: metrics reading, series extraction, group resampling, ticks,
+//! Behaviour of `tools::plot`: metrics reading, series extraction, group resampling, ticks,
 //! glob expansion and rendering.
 
 use std::fs;
 use std::path::PathBuf;
 
 use image::{Rgb, RgbImage};
-use learner::plot::{
+use tools::plot::{
     self, Curve, PANEL_HEIGHT, PANEL_WIDTH, Panel, Series, TITLE_HEIGHT, band_colour, curve_colour,
     expand_glob, format_tick, nice_step, nice_ticks, read_metrics, resample_group, series,
 };

@@ -18,8 +18,8 @@ use std::sync::Arc;
 
 pub const NAME: &str = "toy-montezuma";
 
-/// The map of the paper, as `/work/shared/envs/toy_montezuma_map.txt` gives it.
-pub const MAP: &str = include_str!("../../maps/toy_montezuma_map.txt");
+/// The map of the paper (`envs/maps/toy_montezuma_map.txt`).
+pub const MAP: &str = include_str!("../maps/toy_montezuma_map.txt");
 
 pub static DOMAIN: Domain = Domain {
     name: NAME,

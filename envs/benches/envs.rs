@@ -1,6 +1,6 @@
 //! Raw env steps per second of the grid domains, through `Box<dyn Env>` as actors use them.
 
-use actor::env::{Env, make_env};
+use envs::{Env, make_env};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use protocol::Action;
 use rand::{RngExt, SeedableRng};

@@ -2,17 +2,16 @@
 //! run, rebuilt from the run's episode log by applying Alg. 2 (UpdateBuffer) to its episodes
 //! in the order the buffer service stored them.
 
-use actor::env::make_env;
-use actor::render;
+use envs::make_env;
+use envs::render;
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::persist;
 use image::RgbImage;
-use protocol::config::ExperimentConfig;
+use experiment::config::ExperimentConfig;
+use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
 use std::path::Path;
 
 /// The run folder's parts this reads.
-const CONFIG_FILE: &str = "config.toml";
-const BUFFER_DIR: &str = "buffer";
 
 /// One picture: the buffer after the first episodes that add up to `env_steps` steps.
 pub struct Coverage {

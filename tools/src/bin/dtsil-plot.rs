@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use learner::plot::{self, Curve, Panel, Series};
+use tools::plot::{self, Curve, Panel, Series};
 use serde_json::Value;
 
 /// The x field of every plot.
@@ -169,11 +169,11 @@ fn curves(out: &Path, title: Option<String>, metrics: &Path) -> Result<(), Strin
 }
 
 fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), String> {
-    let pictures = learner::coverage::coverage(run_dir, points)?;
+    let pictures = tools::coverage::coverage(run_dir, points)?;
     fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
     for picture in pictures {
         let path = out_dir.join(format!("coverage-{}.png", picture.env_steps));
-        actor::render::save_png(&picture.image, &path).map_err(|e| e.to_string())?;
+        envs::render::save_png(&picture.image, &path).map_err(|e| e.to_string())?;
         println!("{} ({} entries)", path.display(), picture.entries);
     }
     Ok(())

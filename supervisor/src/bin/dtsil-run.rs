@@ -3,9 +3,10 @@
 //! folder. `deploy/local.sh` builds the binaries and calls it.
 
 use clap::Parser;
-use learner::supervise::{Plan, supervise};
-use protocol::config::ExperimentConfig;
-use protocol::{RunId, cli};
+use supervisor::{Plan, supervise};
+use experiment::config::ExperimentConfig;
+use experiment::report as cli;
+use protocol::{RunId};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -43,7 +44,7 @@ struct Cli {
     sync: bool,
     /// The method: dtsil, dtsil-exp, ppo, ppo-exp or ppo-sil [default: the config's run.algo].
     #[arg(long)]
-    algo: Option<protocol::config::Algo>,
+    algo: Option<experiment::config::Algo>,
     /// The run folder [default: runs/<config>-s<seed>-<time>].
     #[arg(long, value_name = "DIR")]
     run_dir: Option<PathBuf>,

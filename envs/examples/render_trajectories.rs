@@ -4,10 +4,10 @@
 //!
 //! `cargo run -p actor --example render_trajectories [DIR]` (default `target/pictures`).
 
-use actor::env::grid::GridEnv;
-use actor::env::search::search;
-use actor::env::{Env, key_door_treasure, toy_montezuma};
-use actor::render;
+use envs::grid::GridEnv;
+use envs::search::search;
+use envs::{Env, key_door_treasure, toy_montezuma};
+use envs::render;
 use protocol::{Action, Embedding};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,0 +1,9 @@
+//! What every process of one experiment shares and no message carries: the experiment's
+//! TOML config ([`config`]), the seeds of its random streams ([`seed`]), and how a binary
+//! logs and reports a failure ([`report`]).
+
+pub mod config;
+pub mod report;
+pub mod seed;
+
+pub use config::ExperimentConfig;
