@@ -1,7 +1,7 @@
 //! Raw env steps per second of the grid domains, through `Box<dyn Env>` as actors use them.
 
-use envs::{Env, make_env};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use envs::{Env, make_env};
 use protocol::Action;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

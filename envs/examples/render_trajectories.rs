@@ -5,9 +5,9 @@
 //! `cargo run -p actor --example render_trajectories [DIR]` (default `target/pictures`).
 
 use envs::grid::GridEnv;
+use envs::render;
 use envs::search::search;
 use envs::{Env, key_door_treasure, toy_montezuma};
-use envs::render;
 use protocol::{Action, Embedding};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -10,9 +10,9 @@
 
 pub mod grid;
 pub mod key_door_treasure;
+mod map;
 pub mod render;
 pub mod replay;
-mod map;
 pub mod search;
 pub mod toy_montezuma;
 

@@ -3,24 +3,23 @@
 
 use crate::batch::{self, Layout, Prepared};
 use crate::checkpoint::{self, LearnerState};
-use crate::metrics::MetricsLog;
 use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
 use envs::{ActionSpace, Env, make_env};
+use experiment::config::ExperimentConfig;
+use experiment::seed::{self, stream};
 use policy::{
     Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
 };
-use experiment::config::ExperimentConfig;
-use experiment::seed::{self, stream};
-use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
+use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
+use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
 use protocol::{
     BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec, framed,
 };
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -165,7 +164,7 @@ pub fn run_learner(
         state,
         buffer: endpoint.buffer_client(false).map_err(|e| e.to_string())?,
         weights: endpoint.weights_publisher().map_err(|e| e.to_string())?,
-        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE))?,
+        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE)).map_err(|e| e.to_string())?,
         run_dir: run_dir.to_owned(),
         started: Instant::now(),
         steps_at_start: None,
@@ -496,8 +495,12 @@ impl Learner<'_> {
                 sil_steps += usize::from(sil.is_some());
             }
         }
-        let mean = |v: f32, n: usize| if n == 0 { 0.0 } else { v / n as f32 };
-        let sl_accuracy = mean(sum.sl_accuracy, sl_steps);
+        let mean = |v: f32, n: usize| if n == 0 { 0.0 } else { (v / n as f32) as f64 };
+        let sl_accuracy = if sl_steps == 0 {
+            0.0
+        } else {
+            sum.sl_accuracy / sl_steps as f32
+        };
         let beta = self.state.beta.beta();
         if sl_steps > 0 {
             self.state.beta.observe(sl_accuracy);
@@ -509,42 +512,50 @@ impl Learner<'_> {
         let stats = self.buffer_stats()?;
         let start = *self.steps_at_start.get_or_insert(stats.steps);
         let wall = self.started.elapsed().as_secs_f64();
-        let line = json!({
-            "updates": self.state.updates,
-            "env_steps": stats.steps,
-            "wall_s": wall,
-            "env_steps_per_s": (stats.steps - start) as f64 / wall.max(1e-9),
-            "episodes": stats.episodes,
-            "avg_return_last40": stats.avg_return_last40,
-            "best_return": stats.best.map(|b| b.ret),
-            "best_length": stats.best.map(|b| b.length),
-            "distinct_embeddings": stats.entries,
-            "imitation_success_last40": stats.imitation_success_last40,
-            "imitation_probability": stats.imitation_probability,
-            "policy_loss": mean(sum.policy_loss, steps_taken),
-            "value_loss": mean(sum.value_loss, steps_taken),
-            "entropy": mean(sum.entropy, steps_taken),
-            "sl_loss": mean(sum.sl_loss, sl_steps),
-            "sl_accuracy": if sl_steps > 0 { Some(sl_accuracy) } else { None },
-            "beta": beta,
-            "approx_kl": mean(sum.approx_kl, steps_taken),
-            "behaviour_kl": behaviour_kl,
-            "count_bonus_mean": bonus_mean,
-            "sil_policy_loss": self.sil.is_some().then(|| mean(sum.sil_policy_loss, sil_steps)),
-            "sil_value_loss": self.sil.is_some().then(|| mean(sum.sil_value_loss, sil_steps)),
-            "sil_better_fraction": self.sil.is_some().then(|| sil_better.0 / sil_better.1.max(1) as f64),
-            "sil_replay_steps": self.sil.as_ref().map(SilReplay::steps),
-            "clip_fraction": mean(sum.clip_fraction, steps_taken),
-            "grad_norm": mean(sum.grad_norm, steps_taken),
-            "policy_lag": lag,
-            "segments": batch.len(),
-            "steps_trained": steps,
-            "rollouts_rejected": self.rejected_rollouts,
-            // The buffer did not answer during this update: no SL, statistics of before.
-            "buffer_away": self.buffer_away_since.is_some_and(|t| t > update_started),
-            "update_s": update_started.elapsed().as_secs_f64(),
-        });
-        self.metrics.write(&line)?;
+        let line = Metrics {
+            updates: self.state.updates,
+            env_steps: stats.steps,
+            wall_s: wall,
+            env_steps_per_s: (stats.steps - start) as f64 / wall.max(1e-9),
+            episodes: stats.episodes,
+            avg_return_last40: stats.avg_return_last40,
+            best_return: stats.best.map(|b| b.ret),
+            best_length: stats.best.map(|b| b.length),
+            distinct_embeddings: stats.entries,
+            imitation_success_last40: stats.imitation_success_last40,
+            imitation_probability: stats.imitation_probability,
+            policy_loss: mean(sum.policy_loss, steps_taken),
+            value_loss: mean(sum.value_loss, steps_taken),
+            entropy: mean(sum.entropy, steps_taken),
+            sl_loss: mean(sum.sl_loss, sl_steps),
+            sl_accuracy: (sl_steps > 0).then_some(sl_accuracy as f64),
+            beta: beta as f64,
+            approx_kl: mean(sum.approx_kl, steps_taken),
+            behaviour_kl,
+            count_bonus_mean: bonus_mean,
+            sil_policy_loss: self
+                .sil
+                .is_some()
+                .then(|| mean(sum.sil_policy_loss, sil_steps)),
+            sil_value_loss: self
+                .sil
+                .is_some()
+                .then(|| mean(sum.sil_value_loss, sil_steps)),
+            sil_better_fraction: self
+                .sil
+                .is_some()
+                .then(|| sil_better.0 / sil_better.1.max(1) as f64),
+            sil_replay_steps: self.sil.as_ref().map(|r| r.steps() as u64),
+            clip_fraction: mean(sum.clip_fraction, steps_taken),
+            grad_norm: mean(sum.grad_norm, steps_taken),
+            policy_lag: lag,
+            segments: batch.len() as u64,
+            steps_trained: steps as u64,
+            rollouts_rejected: self.rejected_rollouts,
+            buffer_away: self.buffer_away_since.is_some_and(|t| t > update_started),
+            update_s: update_started.elapsed().as_secs_f64(),
+        };
+        self.metrics.write(&line).map_err(|e| e.to_string())?;
         if self
             .state
             .updates

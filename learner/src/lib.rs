@@ -7,6 +7,5 @@ pub mod checkpoint;
 pub mod count_bonus;
 pub mod gae;
 pub mod learner;
-pub mod metrics;
 pub mod schedule;
 pub mod sil;

@@ -13,9 +13,9 @@
 
 use crate::batch::{Layout, check_segment, segment_sequences};
 use crate::gae::gae;
+use experiment::config::SilConfig;
 use policy::{SequenceBatch, SilTargets};
 use protocol::RolloutSegment;
-use experiment::config::SilConfig;
 use protocol::framed::{self, FrameError};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};

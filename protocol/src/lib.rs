@@ -8,6 +8,7 @@ pub mod embedding;
 pub mod episode;
 pub mod framed;
 pub mod messages;
+pub mod metrics;
 pub mod rollout;
 pub mod run;
 pub mod run_folder;

@@ -129,7 +129,10 @@ fn toml_text(config: &ExperimentConfig) -> Result<String, String> {
 fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
     let dir = &plan.run_dir;
     let run = plan.run.as_str().to_owned();
-    let config = dir.join(run_folder::CONFIG_FILE).to_string_lossy().into_owned();
+    let config = dir
+        .join(run_folder::CONFIG_FILE)
+        .to_string_lossy()
+        .into_owned();
     let common = ["--run".to_owned(), run, "--config".to_owned(), config];
     let (bin, args): (&str, Vec<String>) = match role {
         Role::Buffer => (
@@ -139,7 +142,9 @@ fn launch(plan: &Plan, role: Role) -> Result<Child, String> {
                 common.to_vec(),
                 vec![
                     "--data-dir".to_owned(),
-                    dir.join(run_folder::BUFFER_DIR).to_string_lossy().into_owned(),
+                    dir.join(run_folder::BUFFER_DIR)
+                        .to_string_lossy()
+                        .into_owned(),
                 ],
             ]
             .concat(),

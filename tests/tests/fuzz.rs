@@ -12,10 +12,10 @@ use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::ledger::Ledger;
 use buffer_service::persist::{self, Snapshot};
 use buffer_service::sampling;
+use experiment::config::{BufferConfig, ExperimentConfig, SilConfig};
 use learner::batch::{Layout, check_segment};
 use learner::sil::SilReplay;
 use policy::{PolicyConfig, PpoHyper, Trainer};
-use experiment::config::{BufferConfig, ExperimentConfig, SilConfig};
 use protocol::{
     Action, ActorLedger, BufferRequest, BufferResponse, Demo, DemoMode, Embedding, Episode,
     EpisodeHeader, Rollout, RolloutSegment, Stats, Step, Weights, codec, framed,

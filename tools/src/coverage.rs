@@ -2,12 +2,12 @@
 //! run, rebuilt from the run's episode log by applying Alg. 2 (UpdateBuffer) to its episodes
 //! in the order the buffer service stored them.
 
-use envs::make_env;
-use envs::render;
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::persist;
-use image::RgbImage;
+use envs::make_env;
+use envs::render;
 use experiment::config::ExperimentConfig;
+use image::RgbImage;
 use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
 use std::path::Path;
 

@@ -5,11 +5,11 @@ use std::fs;
 use std::path::PathBuf;
 
 use image::{Rgb, RgbImage};
+use serde_json::json;
 use tools::plot::{
     self, Curve, PANEL_HEIGHT, PANEL_WIDTH, Panel, Series, TITLE_HEIGHT, band_colour, curve_colour,
     expand_glob, format_tick, nice_step, nice_ticks, read_metrics, resample_group, series,
 };
-use serde_json::json;
 
 /// A fresh, empty directory for one test.
 fn scratch_dir(name: &str) -> PathBuf {

@@ -3,10 +3,10 @@
 //! Errors print one line on stderr; the exit code is 2 for a wrong command line and 1 for
 //! anything else.
 
-use envs::{ENV_NAMES, Env, make_env};
+use clap::{Args, Parser, Subcommand};
 use envs::render;
 use envs::replay::{Replay, ReplayStep, parse_actions, replay};
-use clap::{Args, Parser, Subcommand};
+use envs::{ENV_NAMES, Env, make_env};
 use protocol::Action;
 use std::io::{self, Write};
 use std::path::PathBuf;

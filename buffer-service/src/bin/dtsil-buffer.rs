@@ -6,8 +6,8 @@ use buffer_service::core::BufferCore;
 use buffer_service::{jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
 use experiment::config::ExperimentConfig;
-use protocol::services::{self, Endpoint};
 use experiment::report as cli;
+use protocol::services::{self, Endpoint};
 use protocol::{Embedding, RunId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -118,8 +118,11 @@ fn main() -> ExitCode {
             data_dir,
         } => {
             let config = config.load()?;
-            let data_dir =
-                data_dir.unwrap_or_else(|| Path::new("runs").join(run.as_str()).join(protocol::run_folder::BUFFER_DIR));
+            let data_dir = data_dir.unwrap_or_else(|| {
+                Path::new("runs")
+                    .join(run.as_str())
+                    .join(protocol::run_folder::BUFFER_DIR)
+            });
             service::serve(&run, config.buffer, &data_dir)
         }
         Command::Ingest {

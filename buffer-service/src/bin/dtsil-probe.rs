@@ -2,8 +2,8 @@
 
 use buffer_service::report;
 use clap::{Parser, Subcommand};
-use protocol::services::{BufferClient, Endpoint};
 use experiment::report as cli;
+use protocol::services::{BufferClient, Endpoint};
 use protocol::{BufferRequest, BufferResponse, Embedding, RunId};
 use std::io::Write;
 use std::process::ExitCode;

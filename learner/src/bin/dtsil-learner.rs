@@ -4,7 +4,7 @@
 use clap::Parser;
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
-use protocol::{RunId};
+use protocol::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -3,12 +3,12 @@
 //! folder. `deploy/local.sh` builds the binaries and calls it.
 
 use clap::Parser;
-use supervisor::{Plan, supervise};
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
-use protocol::{RunId};
+use protocol::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use supervisor::{Plan, supervise};
 
 #[derive(Parser)]
 #[command(

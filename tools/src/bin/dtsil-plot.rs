@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use tools::plot::{self, Curve, Panel, Series};
 use serde_json::Value;
+use tools::plot::{self, Curve, Panel, Series};
 
 /// The x field of every plot.
 const X_FIELD: &str = "env_steps";
