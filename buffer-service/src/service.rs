@@ -4,7 +4,7 @@
 use crate::core::BufferCore;
 use crate::persist::Store;
 use experiment::config::BufferConfig;
-use protocol::services::Endpoint;
+use protocol::ipc::Endpoint;
 use protocol::{BufferRequest, BufferResponse, Episode, RunId, codec};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -52,7 +52,7 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
     let mut snapshot_due = false;
     let mut store_error = None;
 
-    while endpoint.keep_running(Duration::ZERO) {
+    while endpoint.is_running() {
         let wait = if store.unsynced() > 0 {
             fsync_interval
                 .saturating_sub(last_sync.elapsed())

@@ -390,11 +390,11 @@ impl ExperimentConfig {
                 return Err(format!("{key} = 0 is out of range: it must be at least 1"));
             }
         }
-        if self.actors.count > protocol::services::MAX_ACTORS {
+        if self.actors.count > protocol::ipc::MAX_ACTORS {
             return Err(format!(
                 "actors.count = {} is out of range: at most {} actors",
                 self.actors.count,
-                protocol::services::MAX_ACTORS
+                protocol::ipc::MAX_ACTORS
             ));
         }
         if self.dtsil.delta_t > self.dtsil.demo_len {

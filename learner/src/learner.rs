@@ -11,9 +11,9 @@ use experiment::seed::{self, stream};
 use policy::{
     Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
 };
+use protocol::ipc::{BufferClient, Endpoint, WeightsPublisher};
 use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
-use protocol::services::{BufferClient, Endpoint, WeightsPublisher};
 use protocol::{
     BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec, framed,
 };
@@ -190,7 +190,7 @@ pub fn run_learner(
     let batch_segments = learner.config.ppo.batch_segments;
     let mut queue: VecDeque<Queued> = VecDeque::new();
     let mut rounds: BTreeMap<u64, Vec<Rollout>> = BTreeMap::new();
-    while endpoint.keep_running(Duration::ZERO) {
+    while endpoint.is_running() {
         let mut arrived = Vec::new();
         rollouts
             .drain(64, |_, bytes| arrived.push(codec::decode::<Rollout>(bytes)))
@@ -254,7 +254,7 @@ pub fn run_learner(
                 .weights
                 .serve_newcomers()
                 .map_err(|e| e.to_string())?;
-            endpoint.keep_running(Duration::from_millis(1));
+            endpoint.sleep_while_running(Duration::from_millis(1));
         }
     }
     learner.stop()
@@ -265,7 +265,7 @@ pub fn run_learner(
 fn stopped_or(endpoint: &Endpoint, error: String, learner: &mut Learner) -> Result<(), String> {
     // The request that saw the signal may have been the only one to see it.
     let signalled = error == protocol::IpcError::Terminated.to_string();
-    if signalled || !endpoint.keep_running(Duration::ZERO) {
+    if signalled || !endpoint.is_running() {
         learner.stop()
     } else {
         Err(error)

@@ -8,7 +8,7 @@
 //! a checkpoint and a buffer is continued the same way.
 
 use experiment::config::ExperimentConfig;
-use protocol::services::{self, Endpoint};
+use protocol::ipc::{self, Endpoint};
 use protocol::{BufferRequest, BufferResponse, RunId, Stats, run_folder};
 use serde_json::{Value, json};
 use std::collections::VecDeque;
@@ -115,7 +115,7 @@ pub fn supervise(plan: &Plan) -> Result<Value, String> {
 
 /// Removes what the run left in shared memory (its processes have all stopped).
 fn clean_up(run: &RunId) {
-    if let Err(e) = services::clean_up_run(run) {
+    if let Err(e) = ipc::clean_up_run(run) {
         tracing::warn!("cannot clean up the run's shared memory: {e}");
     }
 }
@@ -240,7 +240,7 @@ fn watch(plan: &Plan, members: &mut [Member]) -> Result<(End, Progress), String>
     let mut last_line = Instant::now();
     let budget = plan.config.run.steps;
     loop {
-        if !endpoint.keep_running(Duration::from_millis(1000)) {
+        if !endpoint.sleep_while_running(Duration::from_millis(1000)) {
             return Ok((End::Interrupted, progress));
         }
         for m in members.iter_mut() {

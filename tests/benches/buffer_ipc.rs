@@ -3,7 +3,7 @@
 //! trip of a demo request (p50/p99). Run by `deploy/bench.sh buffer`.
 
 use integration_tests::*;
-use protocol::services::Endpoint;
+use protocol::ipc::Endpoint;
 use protocol::{BufferRequest, BufferResponse, RunId};
 use std::time::{Duration, Instant};
 
@@ -32,7 +32,7 @@ fn main() {
     let run_id: RunId = run.parse().unwrap();
     let endpoint = Endpoint::join(&run_id, "bench").unwrap();
     let mut client = endpoint.buffer_client(true).unwrap();
-    let stats = |client: &mut protocol::services::BufferClient| match client
+    let stats = |client: &mut protocol::ipc::BufferClient| match client
         .request(&BufferRequest::Stats, Duration::from_secs(5))
         .unwrap()
     {

@@ -8,7 +8,7 @@
 //! an error, since a run that must repeat exactly cannot act on a stale demonstration.
 
 use super::outbox::Outbox;
-use protocol::services::{BufferClient, Endpoint, EpisodeSender};
+use protocol::ipc::{BufferClient, Endpoint, EpisodeSender};
 use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, IpcError, codec};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -69,7 +69,7 @@ impl<'a> BufferLink<'a> {
                         tracing::warn!("waiting for the buffer service: {e}");
                         reported = Instant::now();
                     }
-                    if !endpoint.keep_running(AWAY_TIMEOUT) {
+                    if !endpoint.sleep_while_running(AWAY_TIMEOUT) {
                         return Ok(None);
                     }
                 }
@@ -96,9 +96,10 @@ impl<'a> BufferLink<'a> {
             .request(&BufferRequest::Ledger { actor: self.actor }, timeout)?
         {
             BufferResponse::Ledger(ledger) => Ok(ledger),
-            other => Err(IpcError::Iceoryx(format!(
-                "the buffer answered a ledger request with {other:?}"
-            ))),
+            other => Err(IpcError::UnexpectedAnswer {
+                request: "ledger",
+                answer: format!("{other:?}"),
+            }),
         }
     }
 
@@ -188,7 +189,7 @@ impl<'a> BufferLink<'a> {
                 reported = Some(Instant::now());
             }
             self.check_in()?;
-            if self.outbox.is_full() && !self.endpoint.keep_running(AWAY_TIMEOUT) {
+            if self.outbox.is_full() && !self.endpoint.sleep_while_running(AWAY_TIMEOUT) {
                 return Ok(false);
             }
         }

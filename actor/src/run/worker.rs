@@ -11,7 +11,7 @@ use envs::{ActionSpace, make_env};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::Inference;
-use protocol::services::{Endpoint, WeightsSubscriber};
+use protocol::ipc::{Endpoint, WeightsSubscriber};
 use protocol::{Action, DemoMode, Embedding, EpisodeHeader, Rollout, RunId};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,7 +149,7 @@ pub fn run_actor(
         if sync { "sync" } else { "async" }
     );
 
-    'acting: while endpoint.keep_running(Duration::ZERO) {
+    'acting: while endpoint.is_running() {
         let episode_round = sync.then_some(round);
         for _ in 0..t_len {
             encode_pending(&inference, &mut slots, feature_dim);
@@ -374,7 +374,7 @@ fn wait_for_weights(
                 at_least.map_or(String::new(), |v| format!(" of version {v}"))
             ));
         }
-        if !endpoint.keep_running(Duration::from_millis(1)) {
+        if !endpoint.sleep_while_running(Duration::from_millis(1)) {
             return Ok(None);
         }
     }

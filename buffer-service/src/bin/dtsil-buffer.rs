@@ -7,7 +7,7 @@ use buffer_service::{jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
-use protocol::services::{self, Endpoint};
+use protocol::ipc::{self, Endpoint};
 use protocol::{Embedding, RunId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -153,7 +153,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Cleanup { run } => {
-            let removed = services::clean_up_run(&run).map_err(|e| e.to_string())?;
+            let removed = ipc::clean_up_run(&run).map_err(|e| e.to_string())?;
             println!("run '{run}': removed the resources of {removed} dead process(es)");
             Ok(())
         }

@@ -3,7 +3,7 @@
 use buffer_service::report;
 use clap::{Parser, Subcommand};
 use experiment::report as cli;
-use protocol::services::{BufferClient, Endpoint};
+use protocol::ipc::{BufferClient, Endpoint};
 use protocol::{BufferRequest, BufferResponse, Embedding, RunId};
 use std::io::Write;
 use std::process::ExitCode;
@@ -151,7 +151,7 @@ fn probe(cli: &Cli) -> Result<(), String> {
                 let _ = std::io::stdout().flush();
                 shown += 1;
                 if count.is_some_and(|c| shown >= c)
-                    || !endpoint.keep_running(Duration::from_secs_f64(interval.max(0.05)))
+                    || !endpoint.sleep_while_running(Duration::from_secs_f64(interval.max(0.05)))
                 {
                     break;
                 }
