@@ -11,8 +11,6 @@ use image::RgbImage;
 use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
 use std::path::Path;
 
-/// The run folder's parts this reads.
-
 /// One picture: the buffer after the first episodes that add up to `env_steps` steps.
 pub struct Coverage {
     pub env_steps: u64,
