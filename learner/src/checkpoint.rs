@@ -6,6 +6,7 @@
 //! [`LearnerState`].
 
 use crate::count_bonus::VisitCounts;
+use crate::error::StateFileError;
 use crate::schedule::BetaSchedule;
 use protocol::framed::{self, FrameError};
 use protocol::run_folder::previous;
@@ -30,26 +31,31 @@ pub struct LearnerState {
     pub visits: VisitCounts,
 }
 
+const KIND: &str = "checkpoint";
+const FIX_READ: &str = " (give the checkpoint.bin of a run folder to --resume)";
+const FIX_CORRUPT: &str = ": resume from another checkpoint or start without --resume";
+
 /// Writes `state` to `path` atomically; the checkpoint it replaces, if intact, becomes
 /// [`previous`], the fallback of [`load`].
-pub fn save(path: &Path, state: &LearnerState) -> Result<(), String> {
-    let body =
-        postcard::to_stdvec(state).map_err(|e| format!("cannot encode a checkpoint: {e}"))?;
+pub fn save(path: &Path, state: &LearnerState) -> Result<(), StateFileError> {
+    let body = postcard::to_stdvec(state).expect("a learner state serialises");
+    let write_error = |path: &Path| {
+        let path = path.to_owned();
+        move |source| StateFileError::Write {
+            kind: KIND,
+            path,
+            source,
+        }
+    };
     if read(path).is_ok() {
-        fs::rename(path, previous(path)).map_err(|e| {
-            format!(
-                "cannot keep the previous checkpoint of {}: {e}",
-                path.display()
-            )
-        })?;
+        fs::rename(path, previous(path)).map_err(write_error(&previous(path)))?;
     }
-    framed::write(path, MAGIC, FORMAT_VERSION, &body)
-        .map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
+    framed::write(path, MAGIC, FORMAT_VERSION, &body).map_err(write_error(path))
 }
 
 /// Reads the checkpoint at `path`; when it is missing or damaged but its [`previous`] one is
 /// intact, that one (with a warning).
-pub fn load(path: &Path) -> Result<LearnerState, String> {
+pub fn load(path: &Path) -> Result<LearnerState, StateFileError> {
     let error = match read(path) {
         Ok(state) => return Ok(state),
         Err(error) => error,
@@ -68,18 +74,20 @@ pub fn load(path: &Path) -> Result<LearnerState, String> {
     }
 }
 
-fn read(path: &Path) -> Result<LearnerState, String> {
-    let corrupt = |why: &str| {
-        format!(
-            "checkpoint {} is corrupt ({why}): resume from another checkpoint or start without --resume",
-            path.display()
-        )
+fn read(path: &Path) -> Result<LearnerState, StateFileError> {
+    let corrupt = |why: &str| StateFileError::Corrupt {
+        kind: KIND,
+        path: path.to_owned(),
+        why: why.to_owned(),
+        fix: FIX_CORRUPT,
     };
     let body = framed::read(path, MAGIC, FORMAT_VERSION).map_err(|e| match e {
-        FrameError::Io(e) => format!(
-            "cannot read checkpoint {}: {e} (give the checkpoint.bin of a run folder to --resume)",
-            path.display()
-        ),
+        FrameError::Io(source) => StateFileError::Read {
+            kind: KIND,
+            path: path.to_owned(),
+            source,
+            fix: FIX_READ,
+        },
         FrameError::Damaged(why) if why == "bad header" => {
             corrupt("not a dtsil learner checkpoint")
         }
@@ -124,17 +132,19 @@ mod tests {
         let last = bytes.len() - 1;
         bytes[last] ^= 1;
         fs::write(&path, &bytes).unwrap();
-        let e = load(&path).unwrap_err();
+        let e = load(&path).unwrap_err().to_string();
         assert!(e.contains("corrupt") && e.contains("checksum"), "{e}");
         fs::write(&path, b"hello").unwrap();
         assert!(
             load(&path)
                 .unwrap_err()
+                .to_string()
                 .contains("not a dtsil learner checkpoint")
         );
         assert!(
             load(&dir.join("missing.bin"))
                 .unwrap_err()
+                .to_string()
                 .contains("cannot read checkpoint")
         );
         fs::remove_dir_all(&dir).unwrap();
@@ -166,7 +176,12 @@ mod tests {
         fs::remove_file(&path).unwrap();
         assert_eq!(load(&path).unwrap(), first, "a missing checkpoint too");
         fs::remove_file(previous(&path)).unwrap();
-        assert!(load(&path).unwrap_err().contains("cannot read checkpoint"));
+        assert!(
+            load(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("cannot read checkpoint")
+        );
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,25 +1,22 @@
-//! The learner process (DESIGN §6): rollouts in, PPO (Eq. 2) + β·SL (Eq. 3) updates (or a
+//! The learner (docs/design.md §5): rollouts in, PPO (Eq. 2) + β·SL (Eq. 3) updates (or a
 //! baseline's), weights out after every update, checkpoints, metrics.
 
-use crate::batch::{self, Layout, Prepared};
+use crate::batch::{self, Layout};
 use crate::checkpoint::{self, LearnerState};
+use crate::error::LearnerError;
 use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
+use crate::update::{self, Queued, UpdateInputs, UpdateState};
 use envs::{ActionSpace, Env, make_env};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
-use policy::{
-    Objectives, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, SilTargets, TrainStats, Trainer,
-};
+use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
 use protocol::ipc::{BufferClient, Endpoint, WeightsPublisher};
 use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
 use protocol::{
-    BufferRequest, BufferResponse, Rollout, RolloutSegment, RunId, Stats, Weights, codec, framed,
+    BufferRequest, BufferResponse, IpcError, Rollout, RunId, Stats, Weights, codec, framed,
 };
-use rand::seq::SliceRandom;
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -28,13 +25,6 @@ const IPC_TIMEOUT: Duration = Duration::from_secs(60);
 /// Async mode: how long a request to the buffer may take before the learner goes on without
 /// it (SL batches left out, the last statistics reported) until the next update.
 const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
-
-/// A segment waiting for an update, with the actor and the weight version that acted.
-struct Queued {
-    actor: u32,
-    version: u64,
-    segment: RolloutSegment,
-}
 
 pub struct Learner<'a> {
     config: ExperimentConfig,
@@ -62,14 +52,14 @@ pub struct Learner<'a> {
 }
 
 /// The policy shape a config implies (Appendix E with the env's sizes).
-pub fn policy_config(config: &ExperimentConfig, env: &dyn Env) -> Result<PolicyConfig, String> {
+pub fn policy_config(
+    config: &ExperimentConfig,
+    env: &dyn Env,
+) -> Result<PolicyConfig, LearnerError> {
     let n = match env.action_space() {
         ActionSpace::Discrete { n } => n as usize,
         ActionSpace::Continuous { .. } => {
-            return Err(format!(
-                "env {} has continuous actions: not supported by this learner",
-                env.name()
-            ));
+            return Err(LearnerError::ContinuousActions { env: env.name() });
         }
     };
     let mut pc = PolicyConfig::categorical(env.feature_dim(), n);
@@ -84,15 +74,16 @@ pub fn run_learner(
     config: ExperimentConfig,
     run_dir: &Path,
     resume: Option<&Path>,
-) -> Result<(), String> {
-    std::fs::create_dir_all(run_dir)
-        .map_err(|e| format!("cannot create run folder {}: {e}", run_dir.display()))?;
+) -> Result<(), LearnerError> {
+    std::fs::create_dir_all(run_dir).map_err(|source| LearnerError::RunFolder {
+        path: run_dir.to_owned(),
+        source,
+    })?;
     let env = make_env(
         &config.env.name,
         config.env.map.as_deref(),
         config.env.warmup,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let pc = policy_config(&config, env.as_ref())?;
     let hyper = PpoHyper {
         lr: config.ppo.lr,
@@ -104,15 +95,18 @@ pub fn run_learner(
     let (mut trainer, state) = match resume {
         Some(path) => {
             let state = checkpoint::load(path)?;
-            let trainer = Trainer::from_checkpoint(&state.trainer)
-                .map_err(|e| format!("checkpoint {}: {e}", path.display()))?;
+            let trainer = Trainer::from_checkpoint(&state.trainer).map_err(|source| {
+                LearnerError::Policy {
+                    path: path.to_owned(),
+                    source,
+                }
+            })?;
             if *trainer.config() != pc {
-                return Err(format!(
-                    "checkpoint {} holds a policy for another env or config ({:?}, this config needs {:?})",
-                    path.display(),
-                    trainer.config(),
-                    pc
-                ));
+                return Err(LearnerError::CheckpointMismatch {
+                    path: path.to_owned(),
+                    found: *trainer.config(),
+                    needed: pc,
+                });
             }
             tracing::info!(
                 "resumed from {} at update {}",
@@ -155,16 +149,16 @@ pub fn run_learner(
         .algo
         .self_imitates()
         .then(|| open_replay(&config, &layout, resume));
-    let endpoint = Endpoint::join(run, "learner").map_err(|e| e.to_string())?;
-    let rollouts = endpoint.rollout_receiver().map_err(|e| e.to_string())?;
+    let endpoint = Endpoint::join(run, "learner")?;
+    let rollouts = endpoint.rollout_receiver()?;
     let mut learner = Learner {
         layout,
         env,
         trainer,
         state,
-        buffer: endpoint.buffer_client(false).map_err(|e| e.to_string())?,
-        weights: endpoint.weights_publisher().map_err(|e| e.to_string())?,
-        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE)).map_err(|e| e.to_string())?,
+        buffer: endpoint.buffer_client(false)?,
+        weights: endpoint.weights_publisher()?,
+        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE))?,
         run_dir: run_dir.to_owned(),
         started: Instant::now(),
         steps_at_start: None,
@@ -192,9 +186,7 @@ pub fn run_learner(
     let mut rounds: BTreeMap<u64, Vec<Rollout>> = BTreeMap::new();
     while endpoint.is_running() {
         let mut arrived = Vec::new();
-        rollouts
-            .drain(64, |_, bytes| arrived.push(codec::decode::<Rollout>(bytes)))
-            .map_err(|e| e.to_string())?;
+        rollouts.drain(64, |_, bytes| arrived.push(codec::decode::<Rollout>(bytes)))?;
         let idle = arrived.is_empty();
         for rollout in arrived {
             let Some(rollout) = learner.accept(rollout) else {
@@ -223,7 +215,7 @@ pub fn run_learner(
                 let mut round_rollouts = rounds.remove(&round).unwrap_or_default();
                 round_rollouts.sort_by_key(|r| r.actor);
                 if let Err(e) = learner.commit(round) {
-                    return stopped_or(&endpoint, e, &mut learner);
+                    return stopped_or(&endpoint, e.into(), &mut learner);
                 }
                 let batch = round_rollouts
                     .into_iter()
@@ -250,10 +242,7 @@ pub fn run_learner(
             continue;
         }
         if idle {
-            learner
-                .weights
-                .serve_newcomers()
-                .map_err(|e| e.to_string())?;
+            learner.weights.serve_newcomers()?;
             endpoint.sleep_while_running(Duration::from_millis(1));
         }
     }
@@ -262,9 +251,13 @@ pub fn run_learner(
 
 /// An update that failed because a termination signal cut its requests short ends the run
 /// cleanly (that update is dropped); any other failure is an error.
-fn stopped_or(endpoint: &Endpoint, error: String, learner: &mut Learner) -> Result<(), String> {
+fn stopped_or(
+    endpoint: &Endpoint,
+    error: LearnerError,
+    learner: &mut Learner,
+) -> Result<(), LearnerError> {
     // The request that saw the signal may have been the only one to see it.
-    let signalled = error == protocol::IpcError::Terminated.to_string();
+    let signalled = matches!(error, LearnerError::Ipc(IpcError::Terminated));
     if signalled || !endpoint.is_running() {
         learner.stop()
     } else {
@@ -297,20 +290,17 @@ impl Learner<'_> {
         }
     }
 
-    fn publish(&mut self) -> Result<(), String> {
-        self.weights
-            .publish(&Weights {
-                version: self.state.updates,
-                incarnation: self.incarnation,
-                bytes: self.trainer.weights(),
-            })
-            .map_err(|e| e.to_string())
+    fn publish(&mut self) -> Result<(), LearnerError> {
+        self.weights.publish(&Weights {
+            version: self.state.updates,
+            incarnation: self.incarnation,
+            bytes: self.trainer.weights(),
+        })?;
+        Ok(())
     }
 
-    fn ask(&mut self, request: &BufferRequest) -> Result<BufferResponse, String> {
-        self.buffer
-            .request(request, IPC_TIMEOUT)
-            .map_err(|e| e.to_string())
+    fn ask(&mut self, request: &BufferRequest) -> Result<BufferResponse, IpcError> {
+        self.buffer.request(request, IPC_TIMEOUT)
     }
 
     /// Async mode asks once per update while the buffer service is away (killed,
@@ -318,7 +308,7 @@ impl Learner<'_> {
     fn ask_unless_away(
         &mut self,
         request: &BufferRequest,
-    ) -> Result<Option<BufferResponse>, String> {
+    ) -> Result<Option<BufferResponse>, IpcError> {
         if self.config.run.sync {
             return self.ask(request).map(Some);
         }
@@ -338,7 +328,7 @@ impl Learner<'_> {
                 }
                 Ok(Some(answer))
             }
-            Err(protocol::IpcError::Terminated) => Err(protocol::IpcError::Terminated.to_string()),
+            Err(IpcError::Terminated) => Err(IpcError::Terminated),
             Err(e) => {
                 if self.buffer_away_since.is_none() {
                     tracing::warn!(
@@ -351,29 +341,27 @@ impl Learner<'_> {
         }
     }
 
-    fn buffer_stats(&mut self) -> Result<Stats, String> {
+    fn buffer_stats(&mut self) -> Result<Stats, IpcError> {
         match self.ask_unless_away(&BufferRequest::Stats)? {
             Some(BufferResponse::Stats(s)) => {
                 self.last_stats = s.clone();
                 Ok(s)
             }
             None => Ok(self.last_stats.clone()),
-            Some(other) => Err(format!(
-                "the buffer answered a stats request with {other:?}"
-            )),
+            Some(other) => Err(unexpected("stats", &other)),
         }
     }
 
     /// Sync mode: the buffer ingests the round's episodes before anyone samples from it.
-    fn commit(&mut self, round: u64) -> Result<(), String> {
+    fn commit(&mut self, round: u64) -> Result<(), IpcError> {
         match self.ask(&BufferRequest::Commit { round })? {
             BufferResponse::Committed(_) => Ok(()),
-            other => Err(format!("the buffer answered a commit with {other:?}")),
+            other => Err(unexpected("commit", &other)),
         }
     }
 
     /// Eq. 3's batch: windows of buffer trajectories starting at chunk starts.
-    fn sl_batch(&mut self, seed: u64) -> Result<Option<policy::SequenceBatch>, String> {
+    fn sl_batch(&mut self, seed: u64) -> Result<Option<SequenceBatch>, IpcError> {
         let d = &self.config.dtsil;
         let step = (d.demo_len - d.delta_t).max(1) as u32;
         let request = BufferRequest::SlBatch {
@@ -391,128 +379,55 @@ impl Learner<'_> {
                 self.env.as_ref(),
                 &self.layout,
             ))),
-            Some(other) => Err(format!("the buffer answered an SL request with {other:?}")),
+            Some(other) => Err(unexpected("SL batch", &other)),
         }
     }
 
-    /// PPO+SIL's replayed batch for one training step: drawn by priority, valued by the
-    /// current policy (which also refreshes the drawn priorities), and left out when none of
-    /// its steps returned more than its value. Adds the draw's fraction of steps with R > V
-    /// to `better` and counts the draw.
-    fn sil_batch(
-        &mut self,
-        rng: &mut ChaCha8Rng,
-        better: &mut (f64, usize),
-    ) -> Option<(SequenceBatch, SilTargets)> {
-        let replay = self.sil.as_mut()?;
-        let draw = replay.draw(&self.layout, rng)?;
-        let (_, values) = self.trainer.evaluate(&draw.sequences);
-        let (targets, fraction) = replay.targets(&draw, &values);
-        better.0 += fraction;
-        better.1 += 1;
-        targets.map(|t| (draw.sequences, t))
-    }
-
-    /// One update: GAE per segment, the learner's current log-probabilities as decoupled
-    /// PPO's proximal policy, then `epochs` passes over shuffled minibatches of segments, each
-    /// step minimising L_PPO + β·L_SL (DTSIL) or L_PPO + L_SIL (PPO+SIL); then the new
-    /// weights go out.
-    fn update(&mut self, mut batch: Vec<Queued>) -> Result<(), String> {
+    /// One update: its plan drawn, the SL batch of each planned step fetched from the
+    /// buffer service, [`update::update`] trained, the new weights published, the metrics
+    /// line written.
+    fn update(&mut self, batch: Vec<Queued>) -> Result<(), LearnerError> {
         let update_started = Instant::now();
         self.update_started = update_started;
-        // An env whose whole round came after its demo was complete has nothing for PPO.
-        batch.retain(|q| !q.segment.is_empty());
-        let ppo = self.config.ppo.clone();
+        let batch = update::trainable(batch);
         let version = self.state.updates;
-        let lag = batch
-            .iter()
-            .map(|q| version.saturating_sub(q.version) as f64)
-            .sum::<f64>()
-            / batch.len().max(1) as f64;
-        let steps: usize = batch.iter().map(|q| q.segment.len()).sum();
-        if let Some(replay) = &mut self.sil {
-            for q in &batch {
-                replay.add(q.actor, q.segment.clone());
-            }
+        let run_seed = self.config.run.seed;
+        let plan = update::plan(
+            batch.len(),
+            &self.config.ppo,
+            seed::derive(run_seed, &[stream::LEARNER, version]),
+        );
+        let mut sl = Vec::with_capacity(plan.len());
+        for step in &plan {
+            sl.push(if self.config.run.algo.imitates() {
+                self.sl_batch(step.sl_seed)?
+            } else {
+                None
+            });
         }
-        let bonus_mean = self.config.run.algo.count_bonus().then(|| {
-            let total: f64 = batch
-                .iter_mut()
-                .map(|q| self.state.visits.add_bonus(&mut q.segment))
-                .sum();
-            total / steps.max(1) as f64
-        });
-        let mut prepared: Vec<Prepared> = batch
-            .iter()
-            .map(|q| batch::prepare(&q.segment, ppo.gamma, ppo.lambda))
-            .collect();
-        let behaviour_kl = if prepared.is_empty() {
-            0.0
-        } else {
-            let segments: Vec<&RolloutSegment> = prepared.iter().map(|p| p.segment).collect();
-            let seqs = batch::segment_sequences(&segments, &self.layout);
-            let (logits, _) = self.trainer.evaluate(&seqs);
-            let n_actions = self.trainer.config().n_actions();
-            batch::set_proximal(&mut prepared, &logits, seqs.t, n_actions)
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(seed::derive(
-            self.config.run.seed,
-            &[stream::LEARNER, version],
-        ));
-        let mut sil_rng = ChaCha8Rng::seed_from_u64(seed::derive(
-            self.config.run.seed,
-            &[stream::SIL_REPLAY, version],
-        ));
-        let mut order: Vec<usize> = (0..prepared.len()).collect();
-        let per_minibatch = prepared.len().div_ceil(ppo.minibatches).max(1);
-        let mut sum = TrainStats::default();
-        let (mut steps_taken, mut sl_steps, mut sil_steps) = (0usize, 0usize, 0usize);
-        let mut sil_better = (0.0f64, 0usize);
-        for _ in 0..ppo.epochs {
-            order.shuffle(&mut rng);
-            for chunk in order.chunks(per_minibatch) {
-                let members: Vec<&Prepared> = chunk.iter().map(|&i| &prepared[i]).collect();
-                let (seqs, targets) =
-                    batch::ppo_batch(&members, &self.layout, ppo.behaviour_weight_cap);
-                // The draw's seed is taken either way, so the minibatch order does not
-                // depend on the algo.
-                let sl_seed = rng.random();
-                let sl = if self.config.run.algo.imitates() {
-                    self.sl_batch(sl_seed)?
-                } else {
-                    None
-                };
-                let sil = self.sil_batch(&mut sil_rng, &mut sil_better);
-                let stats = self.trainer.step_with(Objectives {
-                    ppo: Some((&seqs, &targets)),
-                    sl: sl.as_ref(),
-                    beta: self.state.beta.beta(),
-                    sil: sil.as_ref().map(|(s, t)| (s, t)),
-                });
-                add(&mut sum, &stats, sl.is_some());
-                steps_taken += 1;
-                sl_steps += usize::from(sl.is_some());
-                sil_steps += usize::from(sil.is_some());
-            }
-        }
-        let mean = |v: f32, n: usize| if n == 0 { 0.0 } else { (v / n as f32) as f64 };
-        let sl_accuracy = if sl_steps == 0 {
-            0.0
-        } else {
-            sum.sl_accuracy / sl_steps as f32
-        };
-        let beta = self.state.beta.beta();
-        if sl_steps > 0 {
-            self.state.beta.observe(sl_accuracy);
-        }
-        self.state.updates += 1;
-        self.state.steps_trained += steps as u64;
+        let report = update::update(
+            &mut self.trainer,
+            UpdateState {
+                learner: &mut self.state,
+                sil: self.sil.as_mut(),
+                count_bonus: self.config.run.algo.count_bonus(),
+            },
+            UpdateInputs {
+                batch,
+                plan: &plan,
+                sl: &sl,
+                sil_seed: seed::derive(run_seed, &[stream::SIL_REPLAY, version]),
+            },
+            &self.config.ppo,
+            &self.layout,
+        );
         self.publish()?;
 
         let stats = self.buffer_stats()?;
         let start = *self.steps_at_start.get_or_insert(stats.steps);
         let wall = self.started.elapsed().as_secs_f64();
-        let line = Metrics {
+        let sil = report.sil.as_ref();
+        self.metrics.write(&Metrics {
             updates: self.state.updates,
             env_steps: stats.steps,
             wall_s: wall,
@@ -524,38 +439,28 @@ impl Learner<'_> {
             distinct_embeddings: stats.entries,
             imitation_success_last40: stats.imitation_success_last40,
             imitation_probability: stats.imitation_probability,
-            policy_loss: mean(sum.policy_loss, steps_taken),
-            value_loss: mean(sum.value_loss, steps_taken),
-            entropy: mean(sum.entropy, steps_taken),
-            sl_loss: mean(sum.sl_loss, sl_steps),
-            sl_accuracy: (sl_steps > 0).then_some(sl_accuracy as f64),
-            beta: beta as f64,
-            approx_kl: mean(sum.approx_kl, steps_taken),
-            behaviour_kl,
-            count_bonus_mean: bonus_mean,
-            sil_policy_loss: self
-                .sil
-                .is_some()
-                .then(|| mean(sum.sil_policy_loss, sil_steps)),
-            sil_value_loss: self
-                .sil
-                .is_some()
-                .then(|| mean(sum.sil_value_loss, sil_steps)),
-            sil_better_fraction: self
-                .sil
-                .is_some()
-                .then(|| sil_better.0 / sil_better.1.max(1) as f64),
-            sil_replay_steps: self.sil.as_ref().map(|r| r.steps() as u64),
-            clip_fraction: mean(sum.clip_fraction, steps_taken),
-            grad_norm: mean(sum.grad_norm, steps_taken),
-            policy_lag: lag,
-            segments: batch.len() as u64,
-            steps_trained: steps as u64,
+            policy_loss: report.policy_loss,
+            value_loss: report.value_loss,
+            entropy: report.entropy,
+            sl_loss: report.sl_loss,
+            sl_accuracy: report.sl_accuracy,
+            beta: report.beta,
+            approx_kl: report.approx_kl,
+            behaviour_kl: report.behaviour_kl,
+            count_bonus_mean: report.count_bonus_mean,
+            sil_policy_loss: sil.map(|s| s.policy_loss),
+            sil_value_loss: sil.map(|s| s.value_loss),
+            sil_better_fraction: sil.map(|s| s.better_fraction),
+            sil_replay_steps: sil.map(|s| s.replay_steps),
+            clip_fraction: report.clip_fraction,
+            grad_norm: report.grad_norm,
+            policy_lag: report.policy_lag,
+            segments: report.segments,
+            steps_trained: report.steps,
             rollouts_rejected: self.rejected_rollouts,
             buffer_away: self.buffer_away_since.is_some_and(|t| t > update_started),
             update_s: update_started.elapsed().as_secs_f64(),
-        };
-        self.metrics.write(&line).map_err(|e| e.to_string())?;
+        })?;
         if self
             .state
             .updates
@@ -566,7 +471,7 @@ impl Learner<'_> {
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), String> {
+    fn stop(&mut self) -> Result<(), LearnerError> {
         self.save_checkpoint()?;
         tracing::info!(
             "learner stopped after {} updates; checkpoint in {}",
@@ -576,15 +481,22 @@ impl Learner<'_> {
         Ok(())
     }
 
-    fn save_checkpoint(&mut self) -> Result<(), String> {
+    fn save_checkpoint(&mut self) -> Result<(), LearnerError> {
         self.state.trainer = self.trainer.checkpoint();
         let result = checkpoint::save(&self.run_dir.join(CHECKPOINT_FILE), &self.state);
         self.state.trainer = Vec::new();
         result?;
-        match &self.sil {
-            Some(replay) => replay.save(&self.run_dir.join(sil::REPLAY_FILE)),
-            None => Ok(()),
+        if let Some(replay) = &self.sil {
+            replay.save(&self.run_dir.join(sil::REPLAY_FILE))?;
         }
+        Ok(())
+    }
+}
+
+fn unexpected(request: &'static str, answer: &BufferResponse) -> IpcError {
+    IpcError::UnexpectedAnswer {
+        request,
+        answer: format!("{answer:?}"),
     }
 }
 
@@ -620,21 +532,6 @@ fn open_replay(config: &ExperimentConfig, layout: &Layout, resume: Option<&Path>
             SilReplay::new(settings, gamma)
         }
     }
-}
-
-fn add(sum: &mut TrainStats, s: &TrainStats, with_sl: bool) {
-    sum.policy_loss += s.policy_loss;
-    sum.value_loss += s.value_loss;
-    sum.entropy += s.entropy;
-    sum.approx_kl += s.approx_kl;
-    sum.clip_fraction += s.clip_fraction;
-    sum.grad_norm += s.grad_norm;
-    if with_sl {
-        sum.sl_loss += s.sl_loss;
-        sum.sl_accuracy += s.sl_accuracy;
-    }
-    sum.sil_policy_loss += s.sil_policy_loss;
-    sum.sil_value_loss += s.sil_value_loss;
 }
 
 #[cfg(test)]

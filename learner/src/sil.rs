@@ -12,6 +12,7 @@
 //! starting from an empty replay.
 
 use crate::batch::{Layout, check_segment, segment_sequences};
+use crate::error::StateFileError;
 use crate::gae::gae;
 use experiment::config::SilConfig;
 use policy::{SequenceBatch, SilTargets};
@@ -24,6 +25,7 @@ use std::path::Path;
 
 /// The replay's file in a run folder.
 pub const REPLAY_FILE: &str = "sil_replay.bin";
+const KIND: &str = "the PPO+SIL replay";
 const MAGIC: &[u8; 8] = b"DTSILSIL";
 const FORMAT_VERSION: u32 = 1;
 
@@ -79,13 +81,13 @@ impl SilReplay {
     }
 
     /// Writes the replay to `path` atomically.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        framed::write(path, MAGIC, FORMAT_VERSION, &self.encode()?)
-            .map_err(|e| format!("cannot write the PPO+SIL replay {}: {e}", path.display()))
-    }
-
-    fn encode(&self) -> Result<Vec<u8>, String> {
-        postcard::to_stdvec(self).map_err(|e| format!("cannot encode the PPO+SIL replay: {e}"))
+    pub fn save(&self, path: &Path) -> Result<(), StateFileError> {
+        let body = postcard::to_stdvec(self).expect("a replay serialises");
+        framed::write(path, MAGIC, FORMAT_VERSION, &body).map_err(|source| StateFileError::Write {
+            kind: KIND,
+            path: path.to_owned(),
+            source,
+        })
     }
 
     /// The replay saved at `path` with these settings: `Ok(None)` when there is no such file,
@@ -96,17 +98,23 @@ impl SilReplay {
         config: SilConfig,
         gamma: f32,
         layout: &Layout,
-    ) -> Result<Option<SilReplay>, String> {
-        let corrupt =
-            |why: &str| format!("the PPO+SIL replay {} is corrupt ({why})", path.display());
+    ) -> Result<Option<SilReplay>, StateFileError> {
+        let corrupt = |why: &str| StateFileError::Corrupt {
+            kind: KIND,
+            path: path.to_owned(),
+            why: why.to_owned(),
+            fix: "",
+        };
         let body = match framed::read(path, MAGIC, FORMAT_VERSION) {
             Ok(body) => body,
             Err(FrameError::Io(e)) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(FrameError::Io(e)) => {
-                return Err(format!(
-                    "cannot read the PPO+SIL replay {}: {e}",
-                    path.display()
-                ));
+            Err(FrameError::Io(source)) => {
+                return Err(StateFileError::Read {
+                    kind: KIND,
+                    path: path.to_owned(),
+                    source,
+                    fix: "",
+                });
             }
             Err(FrameError::Damaged(why)) => return Err(corrupt(&why)),
         };
@@ -408,13 +416,14 @@ mod tests {
         };
         let e = SilReplay::load(&path, config(100), 0.5, &wider)
             .err()
-            .unwrap();
+            .unwrap()
+            .to_string();
         assert!(e.contains("is corrupt (per-step fields"), "{e}");
         let mut bytes = std::fs::read(&path).unwrap();
         let last = bytes.len() - 1;
         bytes[last] ^= 1;
         std::fs::write(&path, &bytes).unwrap();
-        let e = load(100).err().unwrap();
+        let e = load(100).err().unwrap().to_string();
         assert!(e.contains("corrupt") && e.contains("checksum"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

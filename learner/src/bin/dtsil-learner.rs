@@ -43,5 +43,6 @@ fn main() -> ExitCode {
             .clone()
             .unwrap_or_else(|| PathBuf::from("runs").join(cli.run.as_str()));
         learner::learner::run_learner(&cli.run, config, &run_dir, cli.resume.as_deref())
+            .map_err(|e| e.to_string())
     })
 }
