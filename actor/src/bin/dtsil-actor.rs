@@ -144,6 +144,7 @@ fn run_command(args: RunArgs) -> Result<(), String> {
     let config =
         experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
     actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
+        .map_err(|e| e.to_string())
 }
 
 fn replay_command(args: ReplayArgs) -> Result<(), String> {

@@ -7,6 +7,7 @@
 //! service is back. Sync mode is patient instead: a buffer that does not answer in time is
 //! an error, since a run that must repeat exactly cannot act on a stale demonstration.
 
+use super::error::ActorError;
 use super::outbox::Outbox;
 use protocol::ipc::{BufferClient, Endpoint, EpisodeSender};
 use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, IpcError, codec};
@@ -20,6 +21,24 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
 const AWAY_TIMEOUT: Duration = Duration::from_secs(1);
 /// Per env, the number of its next episode.
 pub type NextEpisodes = BTreeMap<u32, u64>;
+
+/// What a demonstration request came back with.
+#[derive(Debug)]
+pub enum DemoReply {
+    /// Alg. 3 drew this demonstration.
+    Drawn(Demo),
+    /// The buffer holds no trajectory yet: the episode follows none.
+    Empty,
+    /// The buffer service is away: the caller falls back on the slot's last one.
+    Away,
+}
+
+/// Whether the actor goes on, after a wait that a termination signal may have cut short.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    Continue,
+    Stop,
+}
 
 /// How often a waiting actor says why it waits.
 const WAIT_REPORT_EVERY: Duration = Duration::from_secs(10);
@@ -45,11 +64,11 @@ impl<'a> BufferLink<'a> {
         actor: u32,
         outbox: Outbox,
         patient: Option<Duration>,
-    ) -> Result<Option<(Self, NextEpisodes)>, String> {
+    ) -> Result<Option<(Self, NextEpisodes)>, ActorError> {
         let mut link = Self {
             endpoint,
-            episodes: endpoint.episode_sender().map_err(|e| e.to_string())?,
-            client: endpoint.buffer_client(false).map_err(|e| e.to_string())?,
+            episodes: endpoint.episode_sender()?,
+            client: endpoint.buffer_client(false)?,
             outbox,
             actor,
             patient,
@@ -62,7 +81,7 @@ impl<'a> BufferLink<'a> {
                 Ok(ledger) => break ledger,
                 Err(IpcError::Terminated) => return Ok(None),
                 Err(e) if patient.is_some_and(|p| started.elapsed() >= p) => {
-                    return Err(e.to_string());
+                    return Err(e.into());
                 }
                 Err(e) => {
                     if reported.elapsed() >= WAIT_REPORT_EVERY {
@@ -113,12 +132,12 @@ impl<'a> BufferLink<'a> {
 
     /// Notes a failed request: an error when patient, else the buffer is away. A request
     /// cut short by a termination signal is neither: the actor's loop is about to stop.
-    fn away(&mut self, error: IpcError) -> Result<(), String> {
+    fn away(&mut self, error: IpcError) -> Result<(), ActorError> {
         if error == IpcError::Terminated {
             return Ok(());
         }
         if self.patient.is_some() {
-            return Err(error.to_string());
+            return Err(error.into());
         }
         if self.away_since.is_none() {
             tracing::warn!(
@@ -130,7 +149,7 @@ impl<'a> BufferLink<'a> {
         Ok(())
     }
 
-    fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), String> {
+    fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), ActorError> {
         if let Some(since) = self.away_since.take() {
             tracing::info!(
                 "the buffer service is back after {:.1} s; {} episodes to confirm",
@@ -144,7 +163,7 @@ impl<'a> BufferLink<'a> {
 
     /// Sends what the running buffer service has not had yet, in order; stops at the first
     /// message it does not take.
-    fn send_unsent(&mut self) -> Result<(), String> {
+    fn send_unsent(&mut self) -> Result<(), ActorError> {
         if self.away_since.is_some() {
             return Ok(());
         }
@@ -158,25 +177,29 @@ impl<'a> BufferLink<'a> {
         Ok(())
     }
 
-    /// Alg. 3 through the buffer service: a demonstration drawn with `seed` (`Ok(None)` while
-    /// the buffer is away: the caller falls back on the last one).
-    pub fn demo(&mut self, seed: u64) -> Result<Option<Option<Demo>>, String> {
+    /// Alg. 3 through the buffer service: a demonstration drawn with `seed`.
+    pub fn demo(&mut self, seed: u64) -> Result<DemoReply, ActorError> {
         if self.away_since.is_some() {
-            return Ok(None);
+            return Ok(DemoReply::Away);
         }
         match self
             .client
             .request(&BufferRequest::Demo { seed }, self.timeout())
         {
-            Ok(BufferResponse::Demo(demo)) => Ok(Some(demo)),
-            Ok(other) => Err(format!("the buffer answered a demo request with {other:?}")),
-            Err(e) => self.away(e).map(|()| None),
+            Ok(BufferResponse::Demo(Some(demo))) => Ok(DemoReply::Drawn(demo)),
+            Ok(BufferResponse::Demo(None)) => Ok(DemoReply::Empty),
+            Ok(other) => Err(IpcError::UnexpectedAnswer {
+                request: "demo",
+                answer: format!("{other:?}"),
+            }
+            .into()),
+            Err(e) => self.away(e).map(|()| DemoReply::Away),
         }
     }
 
     /// Hands a finished episode over: kept in the outbox, sent when the buffer takes it.
-    /// Waits while the outbox is full; false if a termination signal came meanwhile.
-    pub fn finish(&mut self, episode: &Episode) -> Result<bool, String> {
+    /// Waits while the outbox is full, unless a termination signal comes meanwhile.
+    pub fn finish(&mut self, episode: &Episode) -> Result<Flow, ActorError> {
         self.outbox.push(episode, codec::encode(episode))?;
         self.send_unsent()?;
         let mut reported: Option<Instant> = None;
@@ -190,15 +213,15 @@ impl<'a> BufferLink<'a> {
             }
             self.check_in()?;
             if self.outbox.is_full() && !self.endpoint.sleep_while_running(AWAY_TIMEOUT) {
-                return Ok(false);
+                return Ok(Flow::Stop);
             }
         }
-        Ok(true)
+        Ok(Flow::Continue)
     }
 
     /// A look at the ledger (once a round): forgets what is durable, resends to a restarted
     /// service, notices a service that is back.
-    pub fn check_in(&mut self) -> Result<(), String> {
+    pub fn check_in(&mut self) -> Result<(), ActorError> {
         let timeout = self.timeout();
         match self.ledger(timeout) {
             Ok(ledger) => self.confirm(&ledger),
@@ -208,8 +231,8 @@ impl<'a> BufferLink<'a> {
 
     /// Sync mode: waits until the buffer has taken every episode sent (it must have them
     /// before the learner commits the round).
-    pub fn flush(&mut self, timeout: Duration) -> Result<(), String> {
-        self.episodes.flush(timeout).map_err(|e| e.to_string())
+    pub fn flush(&mut self, timeout: Duration) -> Result<(), ActorError> {
+        Ok(self.episodes.flush(timeout)?)
     }
 
     /// At the end: waits up to `timeout` for the buffer to confirm every episode (what is

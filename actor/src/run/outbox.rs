@@ -8,6 +8,7 @@
 //! Spool file: records of [`protocol::framed`], each the postcard of a [`Spooled`]; rewritten
 //! without the confirmed ones now and then.
 
+use super::error::OutboxError;
 use protocol::framed;
 use protocol::{ActorLedger, Episode};
 use serde::{Deserialize, Serialize};
@@ -70,10 +71,20 @@ pub fn decode_spool(bytes: &[u8]) -> (Vec<Spooled>, usize, Option<String>) {
     (records, offset, None)
 }
 
+/// An IO failure on the outbox file at `path` while doing `action`.
+fn io_error(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> OutboxError {
+    let path = path.to_owned();
+    move |source| OutboxError {
+        action,
+        path,
+        source,
+    }
+}
+
 impl Outbox {
     /// An outbox of up to `capacity` episodes; with `spool`, the episodes a previous run of
     /// this actor left there are pending again (a torn last record is cut).
-    pub fn open(spool: Option<&Path>, capacity: usize) -> Result<Self, String> {
+    pub fn open(spool: Option<&Path>, capacity: usize) -> Result<Self, OutboxError> {
         let mut outbox = Self {
             pending: VecDeque::new(),
             sent: 0,
@@ -87,7 +98,7 @@ impl Outbox {
         let bytes = match fs::read(path) {
             Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-            Err(e) => return Err(format!("cannot read outbox {}: {e}", path.display())),
+            Err(e) => return Err(io_error("read", path)(e)),
         };
         let (records, offset, damage) = decode_spool(&bytes);
         if let Some(why) = damage {
@@ -103,9 +114,8 @@ impl Outbox {
             .create(true)
             .append(true)
             .open(path)
-            .map_err(|e| format!("cannot open outbox {}: {e}", path.display()))?;
-        file.set_len(offset as u64)
-            .map_err(|e| format!("cannot cut outbox {}: {e}", path.display()))?;
+            .map_err(io_error("open", path))?;
+        file.set_len(offset as u64).map_err(io_error("cut", path))?;
         outbox.spool = Some(Spool {
             path: path.to_owned(),
             file,
@@ -139,19 +149,18 @@ impl Outbox {
     }
 
     /// Keeps `episode` (encoded as `message`) until the buffer confirms it.
-    pub fn push(&mut self, episode: &Episode, message: Vec<u8>) -> Result<(), String> {
+    pub fn push(&mut self, episode: &Episode, message: Vec<u8>) -> Result<(), OutboxError> {
         let spooled = Spooled {
             env: episode.header.env,
             episode: episode.header.episode,
             message,
         };
         if let Some(spool) = &mut self.spool {
-            let body = postcard::to_stdvec(&spooled)
-                .map_err(|e| format!("cannot encode an outbox record: {e}"))?;
+            let body = postcard::to_stdvec(&spooled).expect("an outbox record serialises");
             spool
                 .file
                 .write_all(&framed::record(&body))
-                .map_err(|e| format!("cannot write outbox {}: {e}", spool.path.display()))?;
+                .map_err(io_error("write", &spool.path))?;
         }
         self.pending.push_back(spooled);
         Ok(())
@@ -159,7 +168,7 @@ impl Outbox {
 
     /// Forgets what `ledger` says is durable; after a restart of the buffer service (a new
     /// incarnation), everything left is to be sent again.
-    pub fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), String> {
+    pub fn confirm(&mut self, ledger: &ActorLedger) -> Result<(), OutboxError> {
         if self.incarnation != Some(ledger.incarnation) {
             self.incarnation = Some(ledger.incarnation);
             self.sent = 0;
@@ -203,24 +212,23 @@ impl Outbox {
     /// Rewrites the spool with the pending episodes only (a temporary file renamed over it:
     /// a crash meanwhile leaves the old spool, whose extra records the buffer drops as
     /// duplicates).
-    fn compact(&mut self) -> Result<(), String> {
+    fn compact(&mut self) -> Result<(), OutboxError> {
         let Some(spool) = &mut self.spool else {
             return Ok(());
         };
         let mut bytes = Vec::new();
         for s in &self.pending {
-            let body = postcard::to_stdvec(s)
-                .map_err(|e| format!("cannot encode an outbox record: {e}"))?;
+            let body = postcard::to_stdvec(s).expect("an outbox record serialises");
             bytes.extend_from_slice(&framed::record(&body));
         }
         let tmp = spool.path.with_extension("tmp");
         fs::write(&tmp, &bytes)
             .and_then(|()| fs::rename(&tmp, &spool.path))
-            .map_err(|e| format!("cannot rewrite outbox {}: {e}", spool.path.display()))?;
+            .map_err(io_error("rewrite", &spool.path))?;
         spool.file = OpenOptions::new()
             .append(true)
             .open(&spool.path)
-            .map_err(|e| format!("cannot open outbox {}: {e}", spool.path.display()))?;
+            .map_err(io_error("open", &spool.path))?;
         spool.confirmed = 0;
         Ok(())
     }

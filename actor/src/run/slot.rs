@@ -42,6 +42,39 @@ pub struct Slot {
 }
 
 impl Slot {
+    /// A slot for `env` whose next episode is number `first_episode`, drawing from `rng`;
+    /// [`Slot::begin_episode`] starts it.
+    pub fn new(
+        env: Box<dyn Env>,
+        rng: ChaCha8Rng,
+        rules: FollowRules,
+        encoding_len: usize,
+        hidden: usize,
+        first_episode: u64,
+    ) -> Self {
+        Slot {
+            env,
+            rng,
+            follower: DemoFollower::new(Vec::new(), rules),
+            demo_mode: DemoMode::None,
+            mode: Mode::Policy,
+            chunk_features: Vec::new(),
+            demo_encoding: vec![0.0; encoding_len],
+            needs_encoding: true,
+            h: vec![0.0; hidden],
+            reset_next: true,
+            episode: Episode {
+                header: EpisodeHeader::default(),
+                start: Embedding::default(),
+                steps: Vec::new(),
+            },
+            episodes_done: first_episode,
+            last_demo: None,
+            segment: RolloutSegment::default(),
+            segment_chunk: None,
+        }
+    }
+
     /// Fills `chunk_features` from the follower's current chunk.
     pub fn load_chunk(&mut self, feature_dim: usize) {
         self.chunk_features.clear();
