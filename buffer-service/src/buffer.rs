@@ -4,126 +4,14 @@
 //! episode, so memory grows with the distinct episodes still referenced, not with
 //! entries × trajectory length. An episode no entry points at any more is freed.
 
-use crate::rank::{RankKey, Ranking};
+mod state;
+
+pub use state::{BufferState, Entry, EpisodeKey, RECENT_EPISODES, StateError, StoredEpisode};
+
+use crate::rank::Ranking;
 use crate::sum_tree::SumTree;
-use protocol::Embedding;
-use protocol::{Best, EntryDetail, EntryInfo, Episode, Step};
-use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, VecDeque};
-
-/// Episodes the running averages of the statistics are taken over (as in Fig. 4).
-pub const RECENT_EPISODES: usize = 40;
-
-/// Key of a stored episode: its position in the order of ingestion.
-type EpisodeKey = u64;
-
-/// One entry (e, τ, n): τ is the first `length` steps of episode `episode`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Entry {
-    pub embedding: Embedding,
-    pub episode: EpisodeKey,
-    pub length: u32,
-    #[serde(rename = "return")]
-    pub ret: f64,
-    pub n: u64,
-}
-
-impl Entry {
-    fn rank_key(&self) -> RankKey {
-        RankKey::new(self.ret, self.length, self.embedding)
-    }
-
-    pub fn info(&self) -> EntryInfo {
-        EntryInfo {
-            embedding: self.embedding,
-            n: self.n,
-            length: self.length,
-            ret: self.ret,
-        }
-    }
-}
-
-/// A stored episode, cut after the last step any entry's trajectory uses.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StoredEpisode {
-    pub start: Embedding,
-    pub steps: Vec<Step>,
-    /// Entries whose trajectory is a prefix of this episode.
-    pub refs: u32,
-}
-
-impl StoredEpisode {
-    fn bytes(&self) -> u64 {
-        (std::mem::size_of::<Self>() + self.steps.len() * std::mem::size_of::<Step>()) as u64
-    }
-}
-
-/// Everything the buffer must keep to be restored exactly (the snapshot's content); the
-/// indexes of [`TrajectoryBuffer`] are derived from it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-pub struct BufferState {
-    pub entries: Vec<Entry>,
-    pub episodes: HashMap<EpisodeKey, StoredEpisode>,
-    /// Visits of start embeddings e_0, which Alg. 2 does not store but N(e) counts.
-    pub start_visits: HashMap<Embedding, u64>,
-    pub episodes_ingested: u64,
-    pub steps_ingested: u64,
-    /// (return, imitation success) of the most recent episodes.
-    pub recent: VecDeque<(f64, f32)>,
-    pub embedding_dim: Option<u32>,
-}
-
-impl BufferState {
-    /// Checks what a restored state must satisfy for the buffer built on it to work: one
-    /// entry per embedding, all of the run's dimension; each entry's trajectory a non-empty
-    /// prefix of a stored episode it is counted in; finite returns; counts that add up.
-    pub fn check(&self) -> Result<(), String> {
-        let mut refs: HashMap<EpisodeKey, u32> = HashMap::new();
-        let mut seen = std::collections::HashSet::with_capacity(self.entries.len());
-        let mut visits: u64 = 0;
-        let dim = self.embedding_dim.map(|d| d as usize);
-        for (i, e) in self.entries.iter().enumerate() {
-            let bad = |why: &str| Err(format!("entry {i}: {why}"));
-            if !seen.insert(e.embedding) {
-                return bad("a second entry for its embedding");
-            }
-            if dim.is_some_and(|d| e.embedding.dim() != d) {
-                return bad("an embedding of another dimension");
-            }
-            let Some(episode) = self.episodes.get(&e.episode) else {
-                return bad("its episode is not stored");
-            };
-            if e.length == 0 || e.length as usize > episode.steps.len() {
-                return bad("a trajectory longer than its episode");
-            }
-            if !e.ret.is_finite() || e.n == 0 {
-                return bad("a non-finite return or no visit");
-            }
-            visits = visits
-                .checked_add(e.n)
-                .ok_or_else(|| format!("entry {i}: visit counts overflow"))?;
-            *refs.entry(e.episode).or_default() += 1;
-        }
-        for (key, episode) in &self.episodes {
-            if refs.get(key).copied().unwrap_or(0) != episode.refs {
-                return Err(format!(
-                    "episode {key}: reference count {} is wrong",
-                    episode.refs
-                ));
-            }
-            let dims_ok = std::iter::once(&episode.start)
-                .chain(episode.steps.iter().map(|s| &s.embedding))
-                .all(|x| dim.is_none_or(|d| x.dim() == d));
-            if !dims_ok || *key >= self.episodes_ingested {
-                return Err(format!("episode {key}: not one this buffer could hold"));
-            }
-        }
-        if self.recent.len() > RECENT_EPISODES {
-            return Err("more recent episodes than kept".into());
-        }
-        Ok(())
-    }
-}
+use protocol::{Best, Embedding, EntryDetail, Episode, Step};
+use std::collections::HashMap;
 
 /// The buffer with its indexes: embedding → entry, the 1/sqrt(n) sum tree, the ranking.
 #[derive(Debug, Default)]
@@ -134,6 +22,13 @@ pub struct TrajectoryBuffer {
     ranking: Ranking,
     total_visits: u64,
     bytes_held: u64,
+}
+
+/// Means over the most recent episodes, as the statistics report them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecentMeans {
+    pub ret: f64,
+    pub imitation_success: f64,
 }
 
 /// Alg. 3's exploration weight of an entry visited n times.
@@ -368,16 +263,17 @@ impl TrajectoryBuffer {
         self.state.embedding_dim.map(|d| d as usize)
     }
 
-    /// Mean return and mean imitation success of the last [`RECENT_EPISODES`] episodes.
-    pub fn recent_means(&self) -> Option<(f64, f64)> {
+    /// Means over the last [`RECENT_EPISODES`] episodes; `None` before the first.
+    pub fn recent_means(&self) -> Option<RecentMeans> {
         let recent = &self.state.recent;
         if recent.is_empty() {
             return None;
         }
         let n = recent.len() as f64;
-        let ret = recent.iter().map(|r| r.0).sum::<f64>() / n;
-        let success = recent.iter().map(|r| r.1 as f64).sum::<f64>() / n;
-        Some((ret, success))
+        Some(RecentMeans {
+            ret: recent.iter().map(|r| r.0).sum::<f64>() / n,
+            imitation_success: recent.iter().map(|r| r.1 as f64).sum::<f64>() / n,
+        })
     }
 }
 
@@ -405,28 +301,6 @@ pub(crate) mod tests {
                 })
                 .collect(),
         }
-    }
-
-    #[test]
-    fn a_state_that_does_not_add_up_fails_its_check() {
-        let mut b = TrajectoryBuffer::new();
-        b.update(&episode(0, &[(1, 0.0), (2, 1.0)]));
-        b.update(&episode(0, &[(3, 0.0)]));
-        assert_eq!(b.state().check(), Ok(()));
-        let broken = |edit: &dyn Fn(&mut BufferState)| {
-            let mut s = b.state().clone();
-            edit(&mut s);
-            s.check().unwrap_err()
-        };
-        assert!(broken(&|s| s.entries[0].length = 9).contains("longer than its episode"));
-        assert!(broken(&|s| s.entries[0].episode = 42).contains("not stored"));
-        assert!(broken(&|s| s.entries[1].embedding = s.entries[0].embedding).contains("second"));
-        assert!(broken(&|s| s.entries[0].ret = f64::NAN).contains("non-finite"));
-        assert!(broken(&|s| s.entries[0].n = u64::MAX).contains("overflow"));
-        assert!(
-            broken(&|s| s.episodes.values_mut().for_each(|e| e.refs += 1)).contains("reference")
-        );
-        assert!(broken(&|s| s.embedding_dim = Some(2)).contains("dimension"));
     }
 
     #[test]

@@ -94,8 +94,8 @@ impl BufferCore {
             steps: b.steps_ingested(),
             episodes_held: b.episodes_held() as u64,
             best: b.best(),
-            avg_return_last40: recent.map(|r| r.0),
-            imitation_success_last40: recent.map(|r| r.1),
+            avg_return_last40: recent.map(|r| r.ret),
+            imitation_success_last40: recent.map(|r| r.imitation_success),
             bytes_held: b.bytes_held(),
             durable_episodes: b.episodes_ingested() - self.unsynced,
             mode: if p >= 0.5 {

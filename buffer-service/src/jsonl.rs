@@ -3,10 +3,11 @@
 //! len(embeddings) = len(actions) + 1 = len(rewards) + 1; embeddings[t+1] is the state after
 //! actions[t]; actions are integers, or [dx, dy] arrays for continuous domains.
 
-use protocol::{Action, Embedding, Episode, EpisodeHeader, Step};
+use protocol::episode::MAX_EPISODE_STEPS;
+use protocol::{Action, Embedding, Episode, EpisodeHeader, Rejection, Step};
 use serde::Deserialize;
-use std::io::BufRead;
-use std::path::Path;
+use std::io::{self, BufRead};
+use std::path::{Path, PathBuf};
 
 #[derive(Deserialize)]
 struct JsonEpisode {
@@ -31,24 +32,95 @@ pub fn to_line(episode: &Episode) -> String {
     .to_string()
 }
 
+/// Why a line is not an episode.
+#[derive(Debug, thiserror::Error)]
+pub enum LineProblem {
+    #[error(
+        "not an episode ({0}): write one JSON object per line, {{\"embeddings\": [[..],..], \"actions\": [..], \"rewards\": [..]}}"
+    )]
+    Json(serde_json::Error),
+    #[error(
+        "{embeddings} embeddings, {actions} actions and {rewards} rewards: an episode needs one more embedding than actions and one reward per action"
+    )]
+    Lengths {
+        embeddings: usize,
+        actions: usize,
+        rewards: usize,
+    },
+    #[error("episode rejected: {0}: {fix}", fix = fix_for(*.0))]
+    Rejected(Rejection),
+}
+
+/// What to change in a line the buffer would reject.
+fn fix_for(why: Rejection) -> String {
+    match why {
+        Rejection::WrongEmbeddingDim => {
+            "give every embedding of the file the dimension of the first".into()
+        }
+        Rejection::NonFinite => {
+            "write rewards, actions and imitation_success as finite numbers".into()
+        }
+        Rejection::TooLong => {
+            format!("split it into episodes of at most {MAX_EPISODE_STEPS} steps")
+        }
+        Rejection::MixedActions => {
+            "use integer actions or [dx, dy] arrays in one episode, not both".into()
+        }
+        Rejection::Undecodable | Rejection::WrongVersion | Rejection::Duplicate => {
+            "write the line as `dtsil-buffer dump` does".into()
+        }
+    }
+}
+
+/// A line that is not an episode (`line` counts from 1).
+#[derive(Debug, thiserror::Error)]
+#[error("line {line}: {problem}")]
+pub struct LineError {
+    pub line: usize,
+    pub problem: LineProblem,
+}
+
+/// Why a JSON-lines file could not be read; names the file and, for a bad line, its number.
+#[derive(Debug, thiserror::Error)]
+pub enum JsonlError {
+    #[error("cannot open {}: {source}: give the path of a JSON-lines file of episodes", path.display())]
+    Open { path: PathBuf, source: io::Error },
+    #[error("{}: line {line}: {source}: the file must be UTF-8 text, one episode per line", path.display())]
+    Read {
+        path: PathBuf,
+        line: usize,
+        source: io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Line { path: PathBuf, source: LineError },
+}
+
 /// Parses one line (`line_no` counts from 1, for the message).
-pub fn parse_line(text: &str, line_no: usize, dim: Option<usize>) -> Result<Episode, String> {
-    parse(text, line_no, dim).map(|(episode, _)| episode)
+pub fn parse_line(text: &str, line_no: usize, dim: Option<usize>) -> Result<Episode, LineError> {
+    parse(text, dim)
+        .map(|line| line.episode)
+        .map_err(|problem| LineError {
+            line: line_no,
+            problem,
+        })
 }
 
 /// A line's episode, and whether the line gave its header.
-fn parse(text: &str, line_no: usize, dim: Option<usize>) -> Result<(Episode, bool), String> {
-    let bad = |why: String| format!("line {line_no}: {why}");
-    let raw: JsonEpisode = serde_json::from_str(text).map_err(|e| bad(e.to_string()))?;
+struct ParsedLine {
+    episode: Episode,
+    gave_header: bool,
+}
+
+fn parse(text: &str, dim: Option<usize>) -> Result<ParsedLine, LineProblem> {
+    let raw: JsonEpisode = serde_json::from_str(text).map_err(LineProblem::Json)?;
     if raw.embeddings.len() != raw.actions.len() + 1 || raw.rewards.len() != raw.actions.len() {
-        return Err(bad(format!(
-            "{} embeddings, {} actions and {} rewards: an episode needs one more embedding than actions and one reward per action",
-            raw.embeddings.len(),
-            raw.actions.len(),
-            raw.rewards.len()
-        )));
+        return Err(LineProblem::Lengths {
+            embeddings: raw.embeddings.len(),
+            actions: raw.actions.len(),
+            rewards: raw.rewards.len(),
+        });
     }
-    let has_header = raw.header.is_some();
+    let gave_header = raw.header.is_some();
     let episode = Episode {
         header: raw.header.unwrap_or_default(),
         start: raw.embeddings[0],
@@ -64,38 +136,62 @@ fn parse(text: &str, line_no: usize, dim: Option<usize>) -> Result<(Episode, boo
             })
             .collect(),
     };
-    episode
-        .validate(dim)
-        .map_err(|why| bad(format!("episode rejected: {why}")))?;
-    Ok((episode, has_header))
+    episode.validate(dim).map_err(LineProblem::Rejected)?;
+    Ok(ParsedLine {
+        episode,
+        gave_header,
+    })
+}
+
+/// What becomes of the lines that give no header.
+#[derive(Clone, Copy)]
+enum Headerless {
+    /// The default header (actor 0, env 0, episode 0).
+    KeepDefault,
+    /// Episodes 0, 1, 2, … of env 0 of this actor.
+    NumberFor(u32),
 }
 
 /// Reads every episode of a JSON-lines file; blank lines are skipped. All embeddings must
 /// have the dimension of the first.
-pub fn read_file(path: &Path) -> Result<Vec<Episode>, String> {
-    read(path, None)
+pub fn read_file(path: &Path) -> Result<Vec<Episode>, JsonlError> {
+    read(path, Headerless::KeepDefault)
 }
 
 /// [`read_file`], with the lines that give no header numbered as episodes 0, 1, 2, … of env
 /// 0 of `actor` (so that the buffer, which keeps one copy of each, takes them all).
-pub fn read_file_numbered(path: &Path, actor: u32) -> Result<Vec<Episode>, String> {
-    read(path, Some(actor))
+pub fn read_file_numbered(path: &Path, actor: u32) -> Result<Vec<Episode>, JsonlError> {
+    read(path, Headerless::NumberFor(actor))
 }
 
-fn read(path: &Path, number_as: Option<u32>) -> Result<Vec<Episode>, String> {
-    let file =
-        std::fs::File::open(path).map_err(|e| format!("cannot open {}: {e}", path.display()))?;
+fn read(path: &Path, headerless: Headerless) -> Result<Vec<Episode>, JsonlError> {
+    let file = std::fs::File::open(path).map_err(|source| JsonlError::Open {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut episodes = Vec::new();
     let mut dim = None;
     let mut numbered = 0;
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|e| format!("{}: line {}: {e}", path.display(), i + 1))?;
+        let line = line.map_err(|source| JsonlError::Read {
+            path: path.to_owned(),
+            line: i + 1,
+            source,
+        })?;
         if line.trim().is_empty() {
             continue;
         }
-        let (mut episode, has_header) =
-            parse(&line, i + 1, dim).map_err(|e| format!("{}: {e}", path.display()))?;
-        if let Some(actor) = number_as.filter(|_| !has_header) {
+        let ParsedLine {
+            mut episode,
+            gave_header,
+        } = parse(&line, dim).map_err(|problem| JsonlError::Line {
+            path: path.to_owned(),
+            source: LineError {
+                line: i + 1,
+                problem,
+            },
+        })?;
+        if let (Headerless::NumberFor(actor), false) = (headerless, gave_header) {
             episode.header.actor = actor;
             episode.header.episode = numbered;
             numbered += 1;
@@ -149,16 +245,51 @@ mod tests {
             None,
         )
         .unwrap_err();
-        assert!(e.starts_with("line 7:"), "{e}");
+        assert!(matches!(e.problem, LineProblem::Lengths { .. }), "{e}");
+        assert!(
+            e.to_string().starts_with("line 7: 1 embeddings, 1 actions"),
+            "{e}"
+        );
         assert_eq!(parse_line(&to_line(&ep), 1, None).unwrap(), ep);
         let e = parse_line("{not json", 3, None).unwrap_err();
-        assert!(e.starts_with("line 3:"), "{e}");
+        assert!(matches!(e.problem, LineProblem::Json(_)), "{e}");
+        assert!(e.to_string().starts_with("line 3: not an episode"), "{e}");
         let e = parse_line(
             r#"{"embeddings": [[0],[1,2]], "actions": [1], "rewards": [0]}"#,
             4,
             None,
         )
         .unwrap_err();
-        assert!(e.contains("wrong_embedding_dim"), "{e}");
+        assert!(
+            matches!(
+                e.problem,
+                LineProblem::Rejected(Rejection::WrongEmbeddingDim)
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("wrong_embedding_dim"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_line_of_a_file_is_named_by_file_and_number() {
+        let path =
+            std::env::temp_dir().join(format!("dtsil-jsonl-bad-{}.jsonl", std::process::id()));
+        let good = r#"{"embeddings": [[0,0],[1,0]], "actions": [3], "rewards": [0]}"#;
+        let other_dim = r#"{"embeddings": [[0],[1]], "actions": [3], "rewards": [0]}"#;
+        std::fs::write(&path, format!("{good}\n\n{other_dim}\n")).unwrap();
+        let e = read_file(&path).unwrap_err();
+        assert!(
+            matches!(&e, JsonlError::Line { source, .. } if source.line == 3),
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.starts_with(&format!("{}: line 3: episode rejected", path.display())),
+            "{text}"
+        );
+        assert!(text.ends_with("dimension of the first"), "{text}");
+        std::fs::remove_file(&path).unwrap();
+        let e = read_file(&path).unwrap_err();
+        assert!(matches!(e, JsonlError::Open { .. }), "{e}");
     }
 }

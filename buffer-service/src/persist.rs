@@ -3,13 +3,18 @@
 //! to a temporary file and renamed. A restart loads the snapshot and replays the log after
 //! it; a torn or corrupt tail is reported, saved aside and cut, never silently accepted.
 
+mod error;
+
+pub use error::{PersistError, RecordDamage, SnapshotDamage, StoreError};
+
 use crate::buffer::{BufferState, TrajectoryBuffer};
 use crate::ledger::Ledger;
+use error::{read_error, write_error};
 use protocol::Episode;
 use protocol::framed::{self, FrameError};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, Read, Seek, SeekFrom, Write};
+use std::io::{ErrorKind, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 const LOG_MAGIC: &[u8; 8] = b"DTSILLOG";
@@ -27,35 +32,25 @@ const MAX_RECORD_LEN: u32 = 256 << 20;
 pub const LOG_FILE: &str = "episodes.log";
 pub const SNAPSHOT_FILE: &str = "snapshot.bin";
 
-/// A failure that stops the service: a one-line message naming the file and the fix.
-#[derive(Debug)]
-pub struct StoreError(pub String);
-
-impl std::fmt::Display for StoreError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for StoreError {}
-
-fn io_error(path: &Path, what: &str) -> impl FnOnce(io::Error) -> StoreError {
-    let path = path.display().to_string();
-    let what = what.to_owned();
-    move |e| StoreError(format!("{what} {path}: {e}"))
+/// A torn or corrupt log tail, cut off at a restart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogCut {
+    /// Where the intact records end.
+    pub at: u64,
+    pub bytes: u64,
+    pub reason: RecordDamage,
+    /// Where the cut bytes were saved, for a look.
+    pub saved_to: PathBuf,
 }
 
 /// What a restart found.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recovery {
     pub snapshot_episodes: u64,
     pub log_episodes: u64,
-    /// Bytes cut from a torn or corrupt log tail (saved to `cut_file`).
-    pub cut_bytes: u64,
-    pub cut_reason: Option<String>,
-    pub cut_file: Option<PathBuf>,
+    pub cut: Option<LogCut>,
     /// Why the snapshot was set aside (as `snapshot.bin.corrupt`) and the whole log replayed.
-    pub snapshot_discarded: Option<String>,
+    pub snapshot_discarded: Option<SnapshotDamage>,
 }
 
 /// A snapshot's content.
@@ -79,32 +74,28 @@ pub struct Store {
 impl Store {
     /// Opens (or creates) the store in `dir` and restores the buffer it holds, with the
     /// ledger of its episodes (all of them durable).
-    pub fn open(dir: &Path) -> Result<(Self, TrajectoryBuffer, Ledger, Recovery), StoreError> {
-        fs::create_dir_all(dir).map_err(io_error(dir, "cannot create data directory"))?;
+    pub fn open(dir: &Path) -> Result<(Self, TrajectoryBuffer, Ledger, Recovery), PersistError> {
+        fs::create_dir_all(dir).map_err(write_error("create data directory", dir))?;
         let mut recovery = Recovery::default();
         let snapshot_path = dir.join(SNAPSHOT_FILE);
-        let snapshot = if snapshot_path.exists() {
-            match read_snapshot(&snapshot_path) {
-                Ok(snapshot) => Some(snapshot),
-                // The log holds every episode: a damaged snapshot is set aside and the
-                // buffer rebuilt from the whole log.
-                Err(SnapshotError::Damaged(why)) => {
-                    let aside = framed::set_aside(&snapshot_path).map_err(io_error(
-                        &snapshot_path,
-                        "cannot move aside the corrupt snapshot",
-                    ))?;
-                    tracing::warn!(
-                        "snapshot {} is corrupt ({why}): moved to {}, rebuilding the buffer from {LOG_FILE}",
-                        snapshot_path.display(),
-                        aside.display()
-                    );
-                    recovery.snapshot_discarded = Some(why);
-                    None
-                }
-                Err(SnapshotError::Store(e)) => return Err(e),
+        let snapshot = match read_snapshot(&snapshot_path)? {
+            SnapshotFile::Absent => None,
+            SnapshotFile::Intact(snapshot) => Some(*snapshot),
+            // The log holds every episode: a damaged snapshot is set aside and the buffer
+            // rebuilt from the whole log.
+            SnapshotFile::Damaged(why) => {
+                let aside = framed::set_aside(&snapshot_path).map_err(write_error(
+                    "move aside the corrupt snapshot",
+                    &snapshot_path,
+                ))?;
+                tracing::warn!(
+                    "snapshot {} is corrupt ({why}): moved to {}, rebuilding the buffer from {LOG_FILE}",
+                    snapshot_path.display(),
+                    aside.display()
+                );
+                recovery.snapshot_discarded = Some(why);
+                None
             }
-        } else {
-            None
         };
         let (log_offset, state, mut ledger) = match snapshot {
             Some(snapshot) => {
@@ -121,26 +112,26 @@ impl Store {
             .append(true)
             .create(true)
             .open(&log_path)
-            .map_err(io_error(&log_path, "cannot open episode log"))?;
+            .map_err(write_error("open episode log", &log_path))?;
         let mut bytes = Vec::new();
         log.read_to_end(&mut bytes)
-            .map_err(io_error(&log_path, "cannot read episode log"))?;
+            .map_err(read_error("read episode log", &log_path))?;
         if bytes.is_empty() {
             let mut header = LOG_MAGIC.to_vec();
             header.extend_from_slice(&LOG_VERSION.to_le_bytes());
             log.write_all(&header)
                 .and_then(|_| log.sync_all())
-                .map_err(io_error(&log_path, "cannot write episode log"))?;
+                .map_err(write_error("write episode log", &log_path))?;
             bytes = header;
         }
         check_log_header(&log_path, &bytes)?;
         if log_offset > bytes.len() as u64 {
-            return Err(StoreError(format!(
-                "{} covers {log_offset} bytes of {} but the log has only {}: the log was cut by hand; restore it, or move both files away to start empty",
-                snapshot_path.display(),
-                log_path.display(),
-                bytes.len()
-            )));
+            return Err(PersistError::LogShorterThanSnapshot {
+                snapshot: snapshot_path,
+                log: log_path,
+                covers: log_offset,
+                len: bytes.len() as u64,
+            });
         }
 
         let (offset, damage) = for_each_record(&bytes, log_offset as usize, |episode| {
@@ -152,25 +143,27 @@ impl Store {
             let cut = &bytes[offset..];
             let cut_path = dir.join(format!("{LOG_FILE}.cut-at-{offset}"));
             fs::write(&cut_path, cut)
-                .map_err(io_error(&cut_path, "cannot save the cut log tail to"))?;
+                .map_err(write_error("save the cut log tail to", &cut_path))?;
             log.set_len(offset as u64)
                 .and_then(|_| log.sync_all())
-                .map_err(io_error(&log_path, "cannot cut the log tail of"))?;
+                .map_err(write_error("cut the log tail of", &log_path))?;
             tracing::warn!(
                 "episode log {}: {reason} at byte {offset}; cut {} bytes (saved to {})",
                 log_path.display(),
                 cut.len(),
                 cut_path.display()
             );
-            recovery.cut_bytes = cut.len() as u64;
-            recovery.cut_reason = Some(reason);
-            recovery.cut_file = Some(cut_path);
+            recovery.cut = Some(LogCut {
+                at: offset as u64,
+                bytes: cut.len() as u64,
+                reason,
+                saved_to: cut_path,
+            });
         }
         log.seek(SeekFrom::End(0))
-            .map_err(io_error(&log_path, "cannot seek in episode log"))?;
+            .map_err(read_error("seek in episode log", &log_path))?;
         // What the log holds may still be in the page cache of a process that died.
-        log.sync_data()
-            .map_err(io_error(&log_path, "cannot fsync"))?;
+        log.sync_data().map_err(write_error("fsync", &log_path))?;
         ledger.mark_durable();
         let store = Self {
             dir: dir.to_owned(),
@@ -183,11 +176,11 @@ impl Store {
     }
 
     /// Appends one accepted episode, given as its postcard encoding. Durable after `sync`.
-    pub fn append(&mut self, episode_postcard: &[u8]) -> Result<(), StoreError> {
+    pub fn append(&mut self, episode_postcard: &[u8]) -> Result<(), PersistError> {
         let record = framed::record(episode_postcard);
         self.log
             .write_all(&record)
-            .map_err(io_error(&self.dir.join(LOG_FILE), "cannot append to"))?;
+            .map_err(write_error("append to", &self.dir.join(LOG_FILE)))?;
         self.log_len += record.len() as u64;
         self.unsynced_records += 1;
         Ok(())
@@ -199,11 +192,11 @@ impl Store {
     }
 
     /// Makes every appended record durable (one fsync for the whole group).
-    pub fn sync(&mut self) -> Result<(), StoreError> {
+    pub fn sync(&mut self) -> Result<(), PersistError> {
         if self.synced_len != self.log_len {
             self.log
                 .sync_data()
-                .map_err(io_error(&self.dir.join(LOG_FILE), "cannot fsync"))?;
+                .map_err(write_error("fsync", &self.dir.join(LOG_FILE)))?;
             self.synced_len = self.log_len;
             self.unsynced_records = 0;
         }
@@ -216,7 +209,7 @@ impl Store {
         &mut self,
         buffer: &TrajectoryBuffer,
         ledger: &Ledger,
-    ) -> Result<(), StoreError> {
+    ) -> Result<(), PersistError> {
         self.sync()?;
         // Serialised from a borrow: the same bytes as `Snapshot`, without copying the state.
         #[derive(Serialize)]
@@ -230,26 +223,25 @@ impl Store {
             state: buffer.state(),
             ledger,
         })
-        .map_err(|e| StoreError(format!("cannot encode a snapshot: {e}")))?;
+        .map_err(PersistError::EncodeSnapshot)?;
         let path = self.dir.join(SNAPSHOT_FILE);
         framed::write(&path, SNAPSHOT_MAGIC, SNAPSHOT_VERSION, &body)
-            .map_err(io_error(&path, "cannot write snapshot"))
+            .map_err(write_error("write snapshot", &path))
     }
 }
 
-fn check_log_header(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+fn check_log_header(path: &Path, bytes: &[u8]) -> Result<(), PersistError> {
     if bytes.len() < LOG_HEADER_LEN as usize || &bytes[..8] != LOG_MAGIC {
-        return Err(StoreError(format!(
-            "{} is not a dtsil episode log (bad header): point --data-dir at the run's buffer directory, or move the file away to start empty",
-            path.display()
-        )));
+        return Err(PersistError::NotALog {
+            path: path.to_owned(),
+        });
     }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != LOG_VERSION {
-        return Err(StoreError(format!(
-            "{} has format version {version}, this build reads {LOG_VERSION}: use the dtsil-buffer that wrote it",
-            path.display()
-        )));
+    let found = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if found != LOG_VERSION {
+        return Err(PersistError::LogVersion {
+            path: path.to_owned(),
+            found,
+        });
     }
     Ok(())
 }
@@ -260,7 +252,7 @@ fn for_each_record(
     bytes: &[u8],
     mut offset: usize,
     mut take: impl FnMut(Episode),
-) -> (usize, Option<String>) {
+) -> (usize, Option<RecordDamage>) {
     while offset < bytes.len() {
         match decode_record(&bytes[offset..]) {
             Ok((episode, used)) => {
@@ -275,9 +267,9 @@ fn for_each_record(
 
 /// Reads the episodes of the log in `dir` without changing anything (up to `limit`); a
 /// damaged tail is reported as a warning and left alone.
-pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, StoreError> {
+pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, PersistError> {
     let path = dir.join(LOG_FILE);
-    let bytes = fs::read(&path).map_err(io_error(&path, "cannot read episode log"))?;
+    let bytes = fs::read(&path).map_err(read_error("read episode log", &path))?;
     check_log_header(&path, &bytes)?;
     let mut episodes = Vec::new();
     let (_, damage) = for_each_record(&bytes, LOG_HEADER_LEN as usize, |ep| {
@@ -295,32 +287,41 @@ pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, StoreError> {
 }
 
 /// One log record: (episode, bytes used), or why the bytes are not a whole, intact record.
-pub fn decode_record(bytes: &[u8]) -> Result<(Episode, usize), String> {
-    let (body, used) = framed::split_record(bytes, MAX_RECORD_LEN)?;
-    let episode: Episode =
-        postcard::from_bytes(body).map_err(|e| format!("undecodable record ({e})"))?;
+pub fn decode_record(bytes: &[u8]) -> Result<(Episode, usize), RecordDamage> {
+    let (body, used) = framed::split_record(bytes, MAX_RECORD_LEN).map_err(RecordDamage::Frame)?;
+    let episode: Episode = postcard::from_bytes(body).map_err(RecordDamage::Undecodable)?;
     Ok((episode, used))
 }
 
-/// Why a snapshot was not read: damage (the log can stand in for it) or a file that could
-/// not be read at all.
-enum SnapshotError {
-    Damaged(String),
-    Store(StoreError),
+/// What the snapshot file of a store holds.
+enum SnapshotFile {
+    Absent,
+    Intact(Box<Snapshot>),
+    Damaged(SnapshotDamage),
 }
 
-fn read_snapshot(path: &Path) -> Result<Snapshot, SnapshotError> {
-    let body = framed::read(path, SNAPSHOT_MAGIC, SNAPSHOT_VERSION).map_err(|e| match e {
-        FrameError::Io(e) => SnapshotError::Store(io_error(path, "cannot read snapshot")(e)),
-        FrameError::Damaged(why) => SnapshotError::Damaged(why),
-    })?;
-    decode_snapshot(&body).map_err(SnapshotError::Damaged)
+/// The snapshot at `path`; an error only if the file is there but cannot be read at all.
+fn read_snapshot(path: &Path) -> Result<SnapshotFile, PersistError> {
+    let body = match framed::read(path, SNAPSHOT_MAGIC, SNAPSHOT_VERSION) {
+        Ok(body) => body,
+        Err(FrameError::Io(e)) if e.kind() == ErrorKind::NotFound => {
+            return Ok(SnapshotFile::Absent);
+        }
+        Err(FrameError::Io(e)) => return Err(read_error("read snapshot", path)(e)),
+        Err(FrameError::Damaged(why)) => {
+            return Ok(SnapshotFile::Damaged(SnapshotDamage::Frame(why)));
+        }
+    };
+    Ok(match decode_snapshot(&body) {
+        Ok(snapshot) => SnapshotFile::Intact(Box::new(snapshot)),
+        Err(why) => SnapshotFile::Damaged(why),
+    })
 }
 
 /// A snapshot from the body of its file: decoded, and its state checked (a state that
 /// passed the checksum but not [`BufferState::check`] is damage too).
-pub fn decode_snapshot(body: &[u8]) -> Result<Snapshot, String> {
-    let snapshot: Snapshot = postcard::from_bytes(body).map_err(|_| "undecodable".to_owned())?;
+pub fn decode_snapshot(body: &[u8]) -> Result<Snapshot, SnapshotDamage> {
+    let snapshot: Snapshot = postcard::from_bytes(body).map_err(SnapshotDamage::Undecodable)?;
     snapshot.state.check()?;
     Ok(snapshot)
 }
@@ -406,15 +407,18 @@ mod tests {
             .unwrap();
         let (_, restored, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(restored.episodes_ingested(), 1);
-        assert!(recovery.cut_reason.unwrap().contains("torn"));
-        assert_eq!(
-            fs::read(recovery.cut_file.unwrap()).unwrap().len() as u64,
-            recovery.cut_bytes
+        let cut = recovery.cut.unwrap();
+        assert!(
+            matches!(&cut.reason, RecordDamage::Frame(why) if why.starts_with("torn record")),
+            "{}",
+            cut.reason
         );
+        assert_eq!(cut.at + cut.bytes, len - 3);
+        assert_eq!(fs::read(&cut.saved_to).unwrap().len() as u64, cut.bytes);
         // The cut is permanent: the next start finds a clean log.
         let (_, again, _, recovery) = Store::open(&dir).unwrap();
         assert_eq!(again.episodes_ingested(), 1);
-        assert_eq!(recovery.cut_bytes, 0);
+        assert_eq!(recovery.cut, None);
         fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -436,13 +440,52 @@ mod tests {
         assert_eq!(restored.state(), buffer.state());
         assert_eq!(recovery.log_episodes, 2);
         assert_eq!(
-            recovery.snapshot_discarded.as_deref(),
-            Some("checksum mismatch")
+            recovery.snapshot_discarded,
+            Some(SnapshotDamage::Frame("checksum mismatch".into()))
         );
         assert!(!snap.exists() && dir.join("snapshot.bin.corrupt").exists());
         fs::write(dir.join(LOG_FILE), b"not a log at all").unwrap();
-        let err = Store::open(&dir).err().unwrap().to_string();
-        assert!(err.contains("not a dtsil episode log"), "{err}");
+        let err = Store::open(&dir).err().unwrap();
+        assert!(matches!(err, PersistError::NotALog { .. }), "{err}");
+        assert!(err.to_string().contains("not a dtsil episode log"), "{err}");
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_shorter_than_its_snapshot_stops_the_start() {
+        let dir = temp_dir("short");
+        let (mut store, mut buffer, _, _) = Store::open(&dir).unwrap();
+        append(&mut store, &mut buffer, &episode(0, &[(1, 0.0)]));
+        store.snapshot(&buffer, &Ledger::default()).unwrap();
+        drop(store);
+        let log = dir.join(LOG_FILE);
+        OpenOptions::new()
+            .write(true)
+            .open(&log)
+            .unwrap()
+            .set_len(LOG_HEADER_LEN)
+            .unwrap();
+        let err = Store::open(&dir).err().unwrap();
+        assert!(
+            matches!(
+                err,
+                PersistError::LogShorterThanSnapshot {
+                    len: LOG_HEADER_LEN,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("restore it"), "{err}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn reading_a_missing_log_names_the_file() {
+        let dir = temp_dir("missing");
+        let err = read_log(&dir, 10).unwrap_err();
+        assert!(matches!(&err, PersistError::Read { path, .. } if *path == dir.join(LOG_FILE)));
+        assert_eq!(err.to_string().lines().count(), 1);
+        assert!(err.to_string().contains("episodes.log"), "{err}");
     }
 }

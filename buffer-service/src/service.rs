@@ -2,9 +2,9 @@
 //! logged durably; demo, SL, stats and entry requests answered in between.
 
 use crate::core::BufferCore;
-use crate::persist::Store;
+use crate::persist::{PersistError, Store};
 use experiment::config::BufferConfig;
-use protocol::ipc::Endpoint;
+use protocol::ipc::{Endpoint, IpcError};
 use protocol::{BufferRequest, BufferResponse, Episode, RunId, codec};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -16,9 +16,18 @@ const EPISODES_PER_TURN: usize = 64;
 const IDLE_WAIT: Duration = Duration::from_millis(10);
 const PROGRESS_EVERY: Duration = Duration::from_secs(30);
 
+/// Why the service stopped before a termination signal asked it to.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(transparent)]
+    Persist(#[from] PersistError),
+}
+
 /// Runs the service of `run` on the data in `data_dir` until a termination signal.
-pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), String> {
-    let (mut store, buffer, ledger, recovery) = Store::open(data_dir).map_err(|e| e.to_string())?;
+pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), ServiceError> {
+    let (mut store, buffer, ledger, recovery) = Store::open(data_dir)?;
     let mut core = BufferCore::new(buffer, config);
     core.ledger = ledger;
     core.incarnation = protocol::run::incarnation();
@@ -30,18 +39,18 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
         core.buffer.len(),
         data_dir.display()
     );
-    if recovery.cut_bytes > 0 {
+    if let Some(cut) = &recovery.cut {
         tracing::warn!(
             "cut {} bytes of damaged log tail ({})",
-            recovery.cut_bytes,
-            recovery.cut_reason.as_deref().unwrap_or("")
+            cut.bytes,
+            cut.reason
         );
     }
 
-    let endpoint = Endpoint::join(run, "buffer").map_err(|e| e.to_string())?;
-    let episodes = endpoint.episode_receiver().map_err(|e| e.to_string())?;
-    let requests = endpoint.buffer_server().map_err(|e| e.to_string())?;
-    let wakeup = endpoint.buffer_wakeup().map_err(|e| e.to_string())?;
+    let endpoint = Endpoint::join(run, "buffer")?;
+    let episodes = endpoint.episode_receiver()?;
+    let requests = endpoint.buffer_server()?;
+    let wakeup = endpoint.buffer_wakeup()?;
     tracing::info!("buffer service of run '{run}' is up");
 
     let fsync_interval = Duration::from_millis(core.config.fsync_interval_ms);
@@ -60,54 +69,49 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
         } else {
             IDLE_WAIT
         };
-        wakeup.wait(wait).map_err(|e| e.to_string())?;
+        wakeup.wait(wait)?;
         loop {
             let mut taken = 0;
-            episodes
-                .drain(EPISODES_PER_TURN, |sender, bytes| {
-                    taken += 1;
-                    core.note_received(sender);
-                    if let Err(e) = accept(&mut core, &mut store, bytes) {
-                        store_error.get_or_insert(e);
-                    }
-                })
-                .map_err(|e| e.to_string())?;
+            episodes.drain(EPISODES_PER_TURN, |sender, bytes| {
+                taken += 1;
+                core.note_received(sender);
+                if let Err(e) = accept(&mut core, &mut store, bytes) {
+                    store_error.get_or_insert(e);
+                }
+            })?;
             if let Some(e) = store_error.take() {
-                return Err(e);
+                return Err(e.into());
             }
             snapshot_due |= taken > 0;
-            requests
-                .serve(|bytes| match codec::decode::<BufferRequest>(bytes) {
-                    Ok(BufferRequest::Commit { round }) => {
-                        let answer = match commit(&mut core, &mut store, round) {
-                            Ok(n) => BufferResponse::Committed(n),
-                            Err(e) => {
-                                store_error.get_or_insert(e.clone());
-                                BufferResponse::Error(e)
-                            }
-                        };
-                        codec::encode(&answer)
-                    }
-                    _ => core.answer_bytes(bytes),
-                })
-                .map_err(|e| e.to_string())?;
+            requests.serve(|bytes| match codec::decode::<BufferRequest>(bytes) {
+                Ok(BufferRequest::Commit { round }) => {
+                    let answer = match commit(&mut core, &mut store, round) {
+                        Ok(n) => BufferResponse::Committed(n),
+                        Err(e) => {
+                            let answer = BufferResponse::Error(e.to_string());
+                            store_error.get_or_insert(e);
+                            answer
+                        }
+                    };
+                    codec::encode(&answer)
+                }
+                _ => core.answer_bytes(bytes),
+            })?;
             if let Some(e) = store_error.take() {
-                return Err(e);
+                return Err(e.into());
             }
             if taken < EPISODES_PER_TURN {
                 break;
             }
         }
         if store.unsynced() > 0 && last_sync.elapsed() >= fsync_interval {
-            store.sync().map_err(|e| e.to_string())?;
+            store.sync()?;
             core.unsynced = 0;
             core.ledger.mark_durable();
             last_sync = Instant::now();
         }
         if snapshot_due && last_snapshot.elapsed() >= snapshot_interval {
-            store
-                .snapshot(&core.buffer, &core.ledger)
-                .map_err(|e| e.to_string())?;
+            store.snapshot(&core.buffer, &core.ledger)?;
             core.ledger.mark_durable();
             last_snapshot = Instant::now();
             snapshot_due = false;
@@ -125,9 +129,7 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
             last_progress = Instant::now();
         }
     }
-    store
-        .snapshot(&core.buffer, &core.ledger)
-        .map_err(|e| e.to_string())?;
+    store.snapshot(&core.buffer, &core.ledger)?;
     tracing::info!(
         "stopped; {} episodes held durably in {}",
         core.buffer.episodes_ingested(),
@@ -139,7 +141,7 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 /// Takes one message off the episode service: rejected (and counted) unless it decodes,
 /// has this protocol's version, passes the checks and is not in the buffer already; logged
 /// before it changes the buffer.
-fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), String> {
+fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), PersistError> {
     let episode = match codec::decode::<Episode>(bytes).and_then(|ep| {
         core.check(&ep)?;
         if core.ledger.has(&ep.header) {
@@ -166,8 +168,8 @@ fn ingest(
     store: &mut Store,
     episode: &Episode,
     body: &[u8],
-) -> Result<(), String> {
-    store.append(body).map_err(|e| e.to_string())?;
+) -> Result<(), PersistError> {
+    store.append(body)?;
     core.buffer.update(episode);
     core.ledger.note(&episode.header);
     core.unsynced = store.unsynced();
@@ -175,7 +177,7 @@ fn ingest(
 }
 
 /// Sync mode: ingests the held-back episodes of rounds ≤ `round`; returns how many.
-fn commit(core: &mut BufferCore, store: &mut Store, round: u64) -> Result<u64, String> {
+fn commit(core: &mut BufferCore, store: &mut Store, round: u64) -> Result<u64, PersistError> {
     let due = core.take_committed(round);
     for (episode, body) in &due {
         ingest(core, store, episode, body)?;

@@ -7,12 +7,13 @@ use buffer_service::{jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
-use protocol::ipc::{self, Endpoint};
+use protocol::ipc::{self, Endpoint, IpcError};
 use protocol::{Embedding, RunId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 use std::collections::BTreeMap;
+use std::error::Error;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
@@ -111,7 +112,11 @@ enum Command {
 fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
-    cli::run_main(|| match cli.command {
+    cli::run_main(|| run_command(cli.command).map_err(|e| e.to_string()))
+}
+
+fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
+    match command {
         Command::Serve {
             run,
             config,
@@ -123,7 +128,7 @@ fn main() -> ExitCode {
                     .join(run.as_str())
                     .join(protocol::run_folder::BUFFER_DIR)
             });
-            service::serve(&run, config.buffer, &data_dir)
+            Ok(service::serve(&run, config.buffer, &data_dir)?)
         }
         Command::Ingest {
             file,
@@ -141,8 +146,7 @@ fn main() -> ExitCode {
         } => send(&file, &run, actor, Duration::from_secs_f64(timeout_s)),
         Command::Dump { data_dir, limit } => {
             let episodes =
-                buffer_service::persist::read_log(&data_dir, limit.unwrap_or(usize::MAX))
-                    .map_err(|e| e.to_string())?;
+                buffer_service::persist::read_log(&data_dir, limit.unwrap_or(usize::MAX))?;
             let mut out = std::io::stdout().lock();
             for episode in &episodes {
                 use std::io::Write;
@@ -153,11 +157,11 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Cleanup { run } => {
-            let removed = ipc::clean_up_run(&run).map_err(|e| e.to_string())?;
+            let removed = ipc::clean_up_run(&run)?;
             println!("run '{run}': removed the resources of {removed} dead process(es)");
             Ok(())
         }
-    })
+    }
 }
 
 fn ingest(
@@ -167,7 +171,7 @@ fn ingest(
     with_entries: bool,
     sample: Option<u64>,
     seed: u64,
-) -> Result<(), String> {
+) -> Result<(), Box<dyn Error>> {
     let mut core = BufferCore::new(TrajectoryBuffer::new(), config.buffer);
     for episode in jsonl::read_file(file)? {
         core.buffer.update(&episode);
@@ -214,19 +218,39 @@ fn ingest(
     Ok(())
 }
 
-fn send(file: &Path, run: &RunId, actor: Option<u32>, timeout: Duration) -> Result<(), String> {
+/// Where `send` stopped, around the IPC error (which names the service and what to start).
+#[derive(Debug, thiserror::Error)]
+enum SendError {
+    #[error("episode {number} of {total}: {source}")]
+    Episode {
+        number: usize,
+        total: usize,
+        source: IpcError,
+    },
+    #[error("waiting for the buffer to take the episodes: {0}")]
+    Flush(IpcError),
+}
+
+fn send(
+    file: &Path,
+    run: &RunId,
+    actor: Option<u32>,
+    timeout: Duration,
+) -> Result<(), Box<dyn Error>> {
     let actor = actor.unwrap_or(1_000_000 + std::process::id());
     let episodes = jsonl::read_file_numbered(file, actor)?;
-    let endpoint = Endpoint::join(run, "buffer-send").map_err(|e| e.to_string())?;
-    let mut sender = endpoint.episode_sender().map_err(|e| e.to_string())?;
+    let endpoint = Endpoint::join(run, "buffer-send")?;
+    let mut sender = endpoint.episode_sender()?;
     for (i, episode) in episodes.iter().enumerate() {
         sender
             .send(episode, timeout)
-            .map_err(|e| format!("episode {} of {}: {e}", i + 1, episodes.len()))?;
+            .map_err(|source| SendError::Episode {
+                number: i + 1,
+                total: episodes.len(),
+                source,
+            })?;
     }
-    sender
-        .flush(timeout)
-        .map_err(|e| format!("waiting for the buffer to take the episodes: {e}"))?;
+    sender.flush(timeout).map_err(SendError::Flush)?;
     tracing::info!("sent {} episodes to run '{run}'", episodes.len());
     Ok(())
 }

@@ -3,7 +3,7 @@
 use buffer_service::report;
 use clap::{Parser, Subcommand};
 use experiment::report as cli;
-use protocol::ipc::{BufferClient, Endpoint};
+use protocol::ipc::{BufferClient, Endpoint, IpcError};
 use protocol::{BufferRequest, BufferResponse, Embedding, RunId};
 use std::io::Write;
 use std::process::ExitCode;
@@ -64,19 +64,31 @@ fn parse_embedding(text: &str) -> Result<Embedding, String> {
 fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
-    cli::run_main(|| probe(&cli))
+    cli::run_main(|| probe(&cli).map_err(|e| e.to_string()))
+}
+
+/// Why the probe could not show what it was asked for.
+#[derive(Debug, thiserror::Error)]
+enum ProbeError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("the buffer service refused: {0}")]
+    Refused(String),
+    #[error(
+        "the buffer service answered a {request} request with another kind of answer: use the dtsil-probe of the build that runs the service"
+    )]
+    WrongAnswer { request: &'static str },
+    #[error("no entry with embedding {embedding} in run '{run}': see `dtsil-probe top 20`")]
+    NoEntry { embedding: Embedding, run: String },
 }
 
 fn ask(
     client: &mut BufferClient,
     request: BufferRequest,
     timeout: Duration,
-) -> Result<BufferResponse, String> {
-    match client
-        .request(&request, timeout)
-        .map_err(|e| e.to_string())?
-    {
-        BufferResponse::Error(e) => Err(format!("the buffer service refused: {e}")),
+) -> Result<BufferResponse, ProbeError> {
+    match client.request(&request, timeout)? {
+        BufferResponse::Error(e) => Err(ProbeError::Refused(e)),
         response => Ok(response),
     }
 }
@@ -85,15 +97,15 @@ fn to_json<T: serde::Serialize>(value: &T) -> String {
     serde_json::to_string(value).expect("plain data serialises")
 }
 
-fn probe(cli: &Cli) -> Result<(), String> {
+fn probe(cli: &Cli) -> Result<(), ProbeError> {
     let timeout = Duration::from_millis(cli.timeout_ms);
-    let endpoint = Endpoint::join_existing(&cli.run, "probe").map_err(|e| e.to_string())?;
-    let mut client = endpoint.buffer_client(true).map_err(|e| e.to_string())?;
-    let unexpected = || "the buffer service gave an answer of the wrong kind".to_owned();
+    let endpoint = Endpoint::join_existing(&cli.run, "probe")?;
+    let mut client = endpoint.buffer_client(true)?;
+    let wrong = |request| ProbeError::WrongAnswer { request };
     match &cli.command {
         Command::Stats => {
             let BufferResponse::Stats(s) = ask(&mut client, BufferRequest::Stats, timeout)? else {
-                return Err(unexpected());
+                return Err(wrong("stats"));
             };
             println!(
                 "{}",
@@ -108,7 +120,7 @@ fn probe(cli: &Cli) -> Result<(), String> {
             let BufferResponse::Top(entries) =
                 ask(&mut client, BufferRequest::Top { n: *n }, timeout)?
             else {
-                return Err(unexpected());
+                return Err(wrong("top"));
             };
             if cli.json {
                 println!("{}", to_json(&entries));
@@ -121,13 +133,11 @@ fn probe(cli: &Cli) -> Result<(), String> {
                 embedding: *embedding,
             };
             let BufferResponse::Entry(entry) = ask(&mut client, request, timeout)? else {
-                return Err(unexpected());
+                return Err(wrong("entry"));
             };
-            let entry = entry.ok_or_else(|| {
-                format!(
-                    "no entry with embedding {embedding} in run '{}': see `dtsil-probe top 20`",
-                    cli.run
-                )
+            let entry = entry.ok_or_else(|| ProbeError::NoEntry {
+                embedding: *embedding,
+                run: cli.run.to_string(),
             })?;
             if cli.json {
                 println!("{}", to_json(&entry));
@@ -140,7 +150,7 @@ fn probe(cli: &Cli) -> Result<(), String> {
             loop {
                 let BufferResponse::Stats(s) = ask(&mut client, BufferRequest::Stats, timeout)?
                 else {
-                    return Err(unexpected());
+                    return Err(wrong("stats"));
                 };
                 if cli.json {
                     println!("{}", to_json(&s));
