@@ -8,7 +8,7 @@ use experiment::report as cli;
 use protocol::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use supervisor::{Plan, supervise};
+use supervisor::{Plan, SupervisorError, supervise};
 
 #[derive(Parser)]
 #[command(
@@ -57,53 +57,60 @@ fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {
-        let mut overrides = cli.overrides.clone();
-        if let Some(seed) = cli.seed {
-            overrides.push(format!("run.seed={seed}"));
-        }
-        if let Some(steps) = cli.steps {
-            overrides.push(format!("run.steps={steps}"));
-        }
-        if cli.sync {
-            overrides.push("run.sync=true".into());
-        }
-        if let Some(algo) = cli.algo {
-            overrides.push(format!("run.algo=\"{algo}\""));
-        }
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
-            overrides.push(format!("actors.count={n}"));
-        }
-        let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)?;
-        let stem = cli
-            .config
-            .file_stem()
-            .map_or("run".into(), |s| s.to_string_lossy().into_owned());
-        let stamp = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let run_dir = cli.run_dir.clone().unwrap_or_else(|| {
-            PathBuf::from("runs").join(format!("{stem}-s{}-{stamp}", config.run.seed))
-        });
-        let run = match &cli.run {
-            Some(r) => r.clone(),
-            None => run_id_for(&run_dir)?,
-        };
-        let bin_dir = std::env::current_exe()
-            .ok()
-            .and_then(|p| p.parent().map(PathBuf::from))
-            .ok_or("cannot find the folder of this executable")?;
-        let plan = Plan {
-            run,
-            run_dir: run_dir.clone(),
-            config,
-            bin_dir,
-        };
-        let summary = supervise(&plan)?;
-        eprintln!("{summary:#}");
+        let run_dir = run(&cli).map_err(|e| e.to_string())?;
         println!("{}", run_dir.display());
         Ok(())
     })
+}
+
+/// Runs the run the command line asks for; returns its folder.
+fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
+    let mut overrides = cli.overrides.clone();
+    if let Some(seed) = cli.seed {
+        overrides.push(format!("run.seed={seed}"));
+    }
+    if let Some(steps) = cli.steps {
+        overrides.push(format!("run.steps={steps}"));
+    }
+    if cli.sync {
+        overrides.push("run.sync=true".into());
+    }
+    if let Some(algo) = cli.algo {
+        overrides.push(format!("run.algo=\"{algo}\""));
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
+        overrides.push(format!("actors.count={n}"));
+    }
+    let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)
+        .map_err(SupervisorError::Config)?;
+    let stem = cli
+        .config
+        .file_stem()
+        .map_or("run".into(), |s| s.to_string_lossy().into_owned());
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let run_dir = cli.run_dir.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{stem}-s{}-{stamp}", config.run.seed))
+    });
+    let run = match &cli.run {
+        Some(r) => r.clone(),
+        None => run_id_for(&run_dir).map_err(SupervisorError::Config)?,
+    };
+    let exe = std::env::current_exe().map_err(SupervisorError::BinDir)?;
+    let bin_dir = exe
+        .parent()
+        .map_or_else(|| PathBuf::from("."), PathBuf::from);
+    let plan = Plan {
+        run,
+        run_dir: run_dir.clone(),
+        config,
+        bin_dir,
+    };
+    let summary = supervise(&plan)?;
+    eprintln!("{}", summary.to_json());
+    Ok(run_dir)
 }
 
 /// A valid run id from the run folder's name (its last 48 usable characters).

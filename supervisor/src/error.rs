@@ -1,0 +1,85 @@
+//! Why a run could not start or had to stop: each message is one line that names the file,
+//! binary or process at fault and, where there is one, the fix.
+
+use std::path::PathBuf;
+use std::process::ExitStatus;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SupervisorError {
+    /// The config file or an override is wrong (the message names the key).
+    #[error("{0}")]
+    Config(String),
+    /// The effective config cannot be written as TOML for the members.
+    #[error("cannot write the effective config as TOML: {0}")]
+    ConfigText(#[from] toml::ser::Error),
+    /// The effective config, written for the members, does not read back as itself.
+    #[error("the effective config does not read back as written: {0}")]
+    ConfigRoundTrip(String),
+    /// The map file the config names cannot be opened.
+    #[error(
+        "cannot read map file {} (env.map): {source}; set env.map to an existing map file, e.g. --set env.map=FILE",
+        path.display()
+    )]
+    MapUnreadable {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The env cannot be made from the config (unknown name, malformed map).
+    #[error("the config's env cannot be made: {0}")]
+    Env(#[source] envs::EnvError),
+    #[error("cannot find the folder of this executable, where the member binaries are: {0}")]
+    BinDir(std::io::Error),
+    /// A member binary is not next to `dtsil-run`.
+    #[error(
+        "{} is missing or not executable: build the binaries with `cargo build --release --workspace --bins`",
+        path.display()
+    )]
+    MissingBinary { path: PathBuf },
+    #[error("cannot create run folder {}: {source}; pass a writable folder with --run-dir", path.display())]
+    CreateRunFolder {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot start {}: {source}", path.display())]
+    Start {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The supervisor's own connection to the run's shared memory.
+    #[error(transparent)]
+    Ipc(#[from] protocol::ipc::IpcError),
+    #[error("cannot tell whether {name} still runs: {source}")]
+    Wait {
+        name: String,
+        source: std::io::Error,
+    },
+    /// A member of a sync run died: a restart would break the run's reproducibility.
+    #[error(
+        "{name} exited ({status}): {last} (see {}); sync runs are not restarted",
+        log.display()
+    )]
+    DiedInSyncRun {
+        name: String,
+        status: ExitStatus,
+        last: String,
+        log: PathBuf,
+    },
+    /// A member died too often within the crash window.
+    #[error(
+        "{name} exited {deaths} times within {window_s}s, last ({status}): {last} (see {}); the run is stopped",
+        log.display()
+    )]
+    KeepsDying {
+        name: String,
+        deaths: usize,
+        window_s: u64,
+        status: ExitStatus,
+        last: String,
+        log: PathBuf,
+    },
+}

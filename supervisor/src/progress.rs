@@ -1,0 +1,168 @@
+//! What the supervisor sees while a run goes on — the buffer's statistics it polls and the
+//! learner's metrics it tails — and the one-line progress display made of them.
+
+use protocol::Stats;
+use protocol::metrics::MetricsTail;
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+/// How often the progress line is printed when stderr is a file (a terminal's is redrawn
+/// at every poll).
+const LINE_PERIOD: Duration = Duration::from_secs(10);
+
+#[derive(Default)]
+pub(crate) struct Progress {
+    /// The buffer's latest statistics.
+    pub(crate) stats: Option<Stats>,
+    /// The best return the polls saw, and the env steps and wall seconds of the poll that
+    /// first saw it.
+    pub(crate) best: Option<f64>,
+    pub(crate) steps_to_best: Option<u64>,
+    pub(crate) wall_to_best: Option<f64>,
+    /// The learner's updates so far (its last metrics line).
+    pub(crate) updates: u64,
+    /// Seconds of this start at the latest poll.
+    pub(crate) wall_s: f64,
+    /// Env steps the buffer held when the supervisor first asked (a continued run's).
+    pub(crate) steps_at_start: Option<u64>,
+    /// The best return in the metrics file so far and the env steps of its first line: the
+    /// moment of a best an earlier start of a continued run reached.
+    pub(crate) metrics_best: Option<(f64, u64)>,
+    /// Restarts of all members so far.
+    pub(crate) restarts: u64,
+    /// The last metrics error warned about, so a line that stays unreadable warns once.
+    pub(crate) metrics_error: Option<String>,
+}
+
+impl Progress {
+    /// Takes one poll of the buffer's statistics, `wall_s` seconds into this start.
+    pub(crate) fn observe(&mut self, stats: Stats, wall_s: f64) {
+        self.wall_s = wall_s;
+        self.steps_at_start.get_or_insert(stats.steps);
+        if let Some(best) = stats.best
+            && self.best.is_none_or(|b| best.ret > b)
+        {
+            self.best = Some(best.ret);
+            self.steps_to_best = Some(stats.steps);
+            self.wall_to_best = Some(wall_s);
+        }
+        self.stats = Some(stats);
+    }
+
+    /// Counts the learner's updates, and notes when its best return first rose, from the
+    /// lines added to its metrics file since the last call.
+    pub(crate) fn read_metrics(&mut self, tail: &mut MetricsTail) {
+        let lines = match tail.read_new() {
+            Ok(lines) => lines,
+            Err(e) => {
+                let text = e.to_string();
+                if self.metrics_error.as_ref() != Some(&text) {
+                    tracing::warn!("{text}");
+                    self.metrics_error = Some(text);
+                }
+                return;
+            }
+        };
+        for m in lines {
+            self.updates = m.updates;
+            if let Some(best) = m.best_return
+                && self.metrics_best.is_none_or(|(b, _)| best > b)
+            {
+                self.metrics_best = Some((best, m.env_steps));
+            }
+        }
+    }
+
+    /// Env steps per second of this start.
+    pub(crate) fn rate(&self, steps: u64) -> f64 {
+        steps.saturating_sub(self.steps_at_start.unwrap_or(0)) as f64 / self.wall_s.max(1e-9)
+    }
+
+    /// The progress line; the baselines follow no demonstrations, so theirs has no
+    /// imitation probability.
+    pub(crate) fn line(&self, imitates: bool) -> String {
+        let Some(s) = &self.stats else {
+            return "waiting for the buffer service".into();
+        };
+        let mut line = format!(
+            "steps {} ({:.0}/s) | best {} | avg40 {} | distinct {} | updates {}",
+            s.steps,
+            self.rate(s.steps),
+            s.best.map_or("-".into(), |b| format!("{}", b.ret)),
+            s.avg_return_last40
+                .map_or("-".into(), |a| format!("{a:.2}")),
+            s.entries,
+            self.updates,
+        );
+        if imitates {
+            line.push_str(&format!(" | imitate p {:.2}", s.imitation_probability));
+        }
+        if self.restarts > 0 {
+            line.push_str(&format!(" | restarts {}", self.restarts));
+        }
+        line
+    }
+}
+
+/// The progress line on stderr: redrawn in place on a terminal, a plain line now and then
+/// on a file.
+pub(crate) struct Display {
+    tty: bool,
+    last_line: Instant,
+}
+
+impl Display {
+    pub(crate) fn new() -> Self {
+        Self {
+            tty: std::io::stderr().is_terminal(),
+            last_line: Instant::now(),
+        }
+    }
+
+    pub(crate) fn show(&mut self, line: &str) {
+        if self.tty {
+            eprint!("\r\x1b[2K{line}");
+        } else if self.last_line.elapsed() >= LINE_PERIOD {
+            eprintln!("{line}");
+            self.last_line = Instant::now();
+        }
+    }
+
+    /// Ends a redrawn line, so what follows starts on a line of its own.
+    pub(crate) fn finish(&self) {
+        if self.tty {
+            eprintln!();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::metrics::{Metrics, MetricsLog};
+
+    #[test]
+    fn updates_and_the_first_moment_of_each_best_come_from_the_metrics() {
+        let dir = std::env::temp_dir().join(format!("dtsil-progress-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.jsonl");
+        let mut log = MetricsLog::open(&path).unwrap();
+        let line = |updates, env_steps, best_return| Metrics {
+            updates,
+            env_steps,
+            best_return,
+            ..Metrics::default()
+        };
+        log.write(&line(1, 1_000, None)).unwrap();
+        log.write(&line(2, 2_000, Some(3.0))).unwrap();
+        log.write(&line(3, 3_000, Some(3.0))).unwrap();
+        let mut tail = MetricsTail::new(&path);
+        let mut p = Progress::default();
+        p.read_metrics(&mut tail);
+        assert_eq!((p.updates, p.metrics_best), (3, Some((3.0, 2_000))));
+        log.write(&line(4, 4_000, Some(5.0))).unwrap();
+        p.read_metrics(&mut tail);
+        assert_eq!((p.updates, p.metrics_best), (4, Some((5.0, 4_000))));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

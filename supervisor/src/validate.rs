@@ -1,0 +1,132 @@
+//! The checks before a run starts. Whatever its members will read — the effective config,
+//! the env and its map file, their binaries — is checked by the supervisor first, so that
+//! bad input is one error line, and not a member that dies at start, is restarted and dies
+//! again until the run gives up.
+
+use crate::members::Role;
+use crate::{Plan, SupervisorError};
+use experiment::config::ExperimentConfig;
+use std::os::unix::fs::PermissionsExt;
+use std::path::Path;
+
+/// Checks what `plan`'s members will read, without writing anything; returns the effective
+/// config as the TOML text they read.
+pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
+    let text = config_text(&plan.config)?;
+    check_env(&plan.config)?;
+    check_binaries(&plan.bin_dir)?;
+    Ok(text)
+}
+
+/// The effective config as TOML, checked to read back as itself: the members read this
+/// text, not the supervisor's config.
+fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
+    let text = toml::to_string(config)?;
+    let read = ExperimentConfig::parse(&text).map_err(SupervisorError::ConfigRoundTrip)?;
+    if read != *config {
+        return Err(SupervisorError::ConfigRoundTrip(
+            "a value changed on the way through TOML".into(),
+        ));
+    }
+    Ok(text)
+}
+
+/// Makes the env as every actor and the learner will, which reads and parses its map.
+fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
+    let env = &config.env;
+    if let Some(map) = &env.map {
+        // Read here too so the error can name the config key to fix.
+        std::fs::read(map).map_err(|source| SupervisorError::MapUnreadable {
+            path: map.clone(),
+            source,
+        })?;
+    }
+    envs::make_env(&env.name, env.map.as_deref(), env.warmup).map_err(SupervisorError::Env)?;
+    Ok(())
+}
+
+fn check_binaries(bin_dir: &Path) -> Result<(), SupervisorError> {
+    for name in Role::BINARIES {
+        let path = bin_dir.join(name);
+        let executable = std::fs::metadata(&path)
+            .is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
+        if !executable {
+            return Err(SupervisorError::MissingBinary { path });
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("dtsil-validate-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_missing_or_unexecutable_binary_is_named_with_the_build_command() {
+        let dir = scratch("bins");
+        for name in Role::BINARIES {
+            std::fs::write(dir.join(name), "").unwrap();
+            std::fs::set_permissions(dir.join(name), std::fs::Permissions::from_mode(0o755))
+                .unwrap();
+        }
+        check_binaries(&dir).unwrap();
+        std::fs::set_permissions(
+            dir.join("dtsil-learner"),
+            std::fs::Permissions::from_mode(0o644),
+        )
+        .unwrap();
+        let error = check_binaries(&dir).unwrap_err().to_string();
+        assert!(error.contains("dtsil-learner"), "{error}");
+        std::fs::remove_file(dir.join("dtsil-actor")).unwrap();
+        std::fs::set_permissions(
+            dir.join("dtsil-learner"),
+            std::fs::Permissions::from_mode(0o755),
+        )
+        .unwrap();
+        let error = check_binaries(&dir).unwrap_err().to_string();
+        assert!(error.contains("dtsil-actor"), "{error}");
+        assert!(
+            error.contains("cargo build --release --workspace --bins"),
+            "{error}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_map_that_cannot_be_read_or_parsed_names_its_path() {
+        let dir = scratch("map");
+        let mut config = ExperimentConfig::default();
+        let missing = dir.join("none.txt");
+        config.env.map = Some(missing.clone());
+        let error = check_env(&config).unwrap_err().to_string();
+        assert!(error.contains(&*missing.to_string_lossy()), "{error}");
+        assert!(error.contains("env.map"), "{error}");
+        let bad = dir.join("bad.txt");
+        std::fs::write(&bad, "this is\nnot a map\n").unwrap();
+        config.env.map = Some(bad.clone());
+        let error = check_env(&config).unwrap_err().to_string();
+        assert!(error.contains(&*bad.to_string_lossy()), "{error}");
+        config.env.map = None;
+        check_env(&config).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_project_configs_read_back_as_themselves() {
+        let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        for file in ["key_door_treasure.toml", "toy_montezuma.toml"] {
+            let config = ExperimentConfig::load(&configs.join(file)).unwrap();
+            let text = config_text(&config).unwrap();
+            assert_eq!(ExperimentConfig::parse(&text).unwrap(), config, "{file}");
+        }
+    }
+}

@@ -1,0 +1,115 @@
+//! `dtsil-run` as a process: bad input is stopped before any member starts, and the members'
+//! logs in the run folder are plain text.
+
+use integration_tests::*;
+use std::fs;
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// The member logs a started run leaves in its folder.
+const MEMBER_LOGS: [&str; 3] = ["buffer.log", "learner.log", "actor-0.log"];
+
+/// `dtsil-run` on the Key-Door-Treasure config for `run` in `dir`, with `extra` arguments.
+fn dtsil_run(run: &str, dir: &Path, extra: &[&str]) -> Output {
+    let mut args = small_kdt_args(run, dir);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    integration_tests::run("dtsil-run", &refs)
+}
+
+/// The command lines of processes still running for `run`. The pattern goes after `--`:
+/// pgrep takes one that starts with `--` for an option of its own.
+fn processes_of(run: &str) -> String {
+    let out = Command::new("pgrep")
+        .args(["-a", "-f", "--", &format!("--run {run}")])
+        .output()
+        .expect("pgrep runs");
+    assert!(
+        out.status.code().is_some_and(|c| c <= 1),
+        "pgrep failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `dtsil-run` with `map_setting` (a `--set` value) exits 1 with one line on stderr, an
+/// `error:` naming `path`, before it has started anything.
+fn assert_rejected_before_start(tag: &str, map_setting: &str, path: &Path) {
+    let run = unique_run(tag);
+    let dir = scratch_dir(&run).join("run");
+    let out = dtsil_run(&run, &dir, &["--steps", "3000", "--set", map_setting]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{map_setting}: {err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "{map_setting}: not one line: {err}");
+    assert!(lines[0].starts_with("error:"), "{map_setting}: {err}");
+    assert!(
+        lines[0].contains(&*path.to_string_lossy()),
+        "{map_setting}: the error does not name {}: {err}",
+        path.display()
+    );
+    assert!(out.stdout.is_empty(), "{map_setting}: printed a run folder");
+    for log in MEMBER_LOGS {
+        assert!(!dir.join(log).exists(), "{map_setting}: {log} was written");
+    }
+    assert!(
+        !dir.exists(),
+        "{map_setting}: the run folder was created for a run that cannot start"
+    );
+    let left = processes_of(&run);
+    assert!(left.is_empty(), "{map_setting}: left running: {left}");
+    assert!(no_process_of(&run));
+    let files = leftover_ipc_files(&run);
+    assert!(
+        files.is_empty(),
+        "{map_setting}: shared memory used: {files:?}"
+    );
+}
+
+#[test]
+fn a_map_file_that_does_not_exist_stops_the_run_before_it_starts() {
+    let path = Path::new("/no/such/map.txt");
+    // A bare path and a TOML string name the same file.
+    assert_rejected_before_start("nomap", "env.map=/no/such/map.txt", path);
+    assert_rejected_before_start("nomapq", "env.map=\"/no/such/map.txt\"", path);
+}
+
+#[test]
+fn a_malformed_map_file_stops_the_run_before_it_starts() {
+    let run = unique_run("badmap");
+    let map = scratch_dir(&run).join("bad_map.txt");
+    // `X` is no cell of the Key-Door-Treasure legend.
+    fs::write(&map, "#####\n#S.X#\n#####\n").unwrap();
+    let setting = format!("env.map={}", map.display());
+    assert_rejected_before_start("badmap-run", &setting, &map);
+}
+
+#[test]
+fn member_logs_hold_no_terminal_colour_codes() {
+    let run = unique_run("plainlog");
+    let dir = scratch_dir(&run).join("run");
+    let out = dtsil_run(&run, &dir, &["--steps", "3000"]);
+    assert!(
+        out.status.success(),
+        "dtsil-run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let learner = fs::read(dir.join("learner.log")).unwrap();
+    assert!(!learner.is_empty(), "the learner logged nothing to look at");
+    for log in MEMBER_LOGS {
+        let bytes = fs::read(dir.join(log)).unwrap();
+        if let Some(at) = bytes.iter().position(|&b| b == 0x1b) {
+            panic!(
+                "{log} holds an ESC byte at {at}: {}",
+                String::from_utf8_lossy(&bytes)
+            );
+        }
+    }
+    // dtsil-run's own stderr here is a pipe, not a terminal, so it is plain too.
+    assert!(
+        !out.stderr.contains(&0x1b),
+        "dtsil-run's stderr has colour codes"
+    );
+    let left = processes_of(&run);
+    assert!(left.is_empty(), "left running: {left}");
+}
