@@ -180,7 +180,8 @@ impl MetricsTail {
         }
     }
 
-    /// The new whole lines; none while the file does not exist yet.
+    /// The new whole lines; none while the file does not exist yet. A line that is not
+    /// metrics is skipped with a warning naming it, so one bad line does not hide the rest.
     pub fn read_new(&mut self) -> Result<Vec<Metrics>, MetricsError> {
         let error = |source| MetricsError::Open {
             path: self.path.clone(),
@@ -195,9 +196,25 @@ impl MetricsTail {
         let mut text = String::new();
         file.read_to_string(&mut text).map_err(error)?;
         let whole = text.rfind('\n').map_or(0, |i| i + 1);
-        let metrics = parse_lines(&text[..whole], &self.path, self.lines)?;
+        let mut metrics = Vec::new();
+        for line in text[..whole].lines() {
+            self.lines += 1;
+            if line.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str(line) {
+                Ok(m) => metrics.push(m),
+                Err(source) => tracing::warn!(
+                    "{}",
+                    MetricsError::Parse {
+                        path: self.path.clone(),
+                        line: self.lines,
+                        source,
+                    }
+                ),
+            }
+        }
         self.offset += whole as u64;
-        self.lines += text[..whole].lines().count();
         Ok(metrics)
     }
 }
@@ -245,10 +262,16 @@ mod tests {
         log.write(&line(1)).unwrap();
         log.write(&line(2)).unwrap();
         assert_eq!(tail.read_new().unwrap(), vec![line(1), line(2)]);
-        // A line still being written is left for the next call.
+        // A line still being written is left for the next call; a bad line is skipped.
         let mut file = OpenOptions::new().append(true).open(&path).unwrap();
-        file.write_all(b"{\"updates\":3").unwrap();
+        file.write_all(b"not metrics\n{\"updates\":3").unwrap();
         assert!(tail.read_new().unwrap().is_empty());
+        drop(file);
+        log.write(&line(4)).unwrap();
+        let rest = tail.read_new().unwrap();
+        assert_eq!(rest.len(), 0, "the torn line and the next form one bad line");
+        log.write(&line(5)).unwrap();
+        assert_eq!(tail.read_new().unwrap(), vec![line(5)]);
         std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
 
