@@ -7,8 +7,11 @@ use std::process::ExitStatus;
 #[derive(Debug, thiserror::Error)]
 pub enum SupervisorError {
     /// The config file or an override is wrong (the message names the key).
-    #[error("{0}")]
-    Config(String),
+    #[error(transparent)]
+    Config(#[from] experiment::config::ConfigError),
+    /// No valid run id follows from the run folder's name.
+    #[error("{0}: name the run with --run")]
+    RunId(String),
     /// The effective config cannot be written as TOML for the members.
     #[error("cannot write the effective config as TOML: {0}")]
     ConfigText(#[from] toml::ser::Error),

@@ -22,7 +22,8 @@ pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
 /// text, not the supervisor's config.
 fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
     let text = toml::to_string(config)?;
-    let read = ExperimentConfig::parse(&text).map_err(SupervisorError::ConfigRoundTrip)?;
+    let read = ExperimentConfig::parse(&text)
+        .map_err(|e| SupervisorError::ConfigRoundTrip(e.to_string()))?;
     if read != *config {
         return Err(SupervisorError::ConfigRoundTrip(
             "a value changed on the way through TOML".into(),

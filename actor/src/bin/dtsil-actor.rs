@@ -142,7 +142,8 @@ fn command_line_error(e: clap::Error) -> ExitCode {
 fn run_command(args: RunArgs) -> Result<(), String> {
     experiment::report::init_logging();
     let config =
-        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)?;
+        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)
+            .map_err(|e| e.to_string())?;
     actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
         .map_err(|e| e.to_string())
 }

@@ -40,7 +40,7 @@ struct ConfigArgs {
 }
 
 impl ConfigArgs {
-    fn load(&self) -> Result<ExperimentConfig, String> {
+    fn load(&self) -> Result<ExperimentConfig, experiment::config::ConfigError> {
         ExperimentConfig::load_with(self.config.as_deref(), &self.overrides)
     }
 }

@@ -37,7 +37,8 @@ fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {
-        let config = ExperimentConfig::load_with(cli.config.as_deref(), &cli.overrides)?;
+        let config = ExperimentConfig::load_with(cli.config.as_deref(), &cli.overrides)
+            .map_err(|e| e.to_string())?;
         let run_dir = cli
             .run_dir
             .clone()

@@ -82,8 +82,7 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
     if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
         overrides.push(format!("actors.count={n}"));
     }
-    let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)
-        .map_err(SupervisorError::Config)?;
+    let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)?;
     let stem = cli
         .config
         .file_stem()
@@ -96,7 +95,7 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
     });
     let run = match &cli.run {
         Some(r) => r.clone(),
-        None => run_id_for(&run_dir).map_err(SupervisorError::Config)?,
+        None => run_id_for(&run_dir).map_err(SupervisorError::RunId)?,
     };
     let exe = std::env::current_exe().map_err(SupervisorError::BinDir)?;
     let bin_dir = exe

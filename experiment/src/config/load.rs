@@ -1,0 +1,234 @@
+//! Reading a config: the TOML file, the command line's `section.key=value` overrides on
+//! top, then the checks of [`super::validate`]; every failure is one line naming the file
+//! and the key.
+
+use super::ExperimentConfig;
+use std::path::{Path, PathBuf};
+
+/// Why a config could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {}: {source} (pass an existing file with --config)", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error("{origin}: {message}")]
+    Syntax { origin: String, message: String },
+    #[error(
+        "override {assignment:?} is not section.key=value (e.g. --set buffer.top_fraction=0.02)"
+    )]
+    Override { assignment: String },
+    #[error("{origin}: {problem}")]
+    OutOfRange { origin: String, problem: String },
+}
+
+impl ExperimentConfig {
+    /// Reads and checks a config file; the error is one line naming the file and the problem.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::load_with(Some(path), &[])
+    }
+
+    /// The config of `path` (defaults without one) with command-line overrides
+    /// `section.key=value` applied, e.g. `buffer.top_fraction=0.02`; values are TOML
+    /// (a bare word is taken as a string).
+    pub fn load_with(path: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
+        let (text, origin) = match path {
+            Some(path) => (
+                std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                    path: path.to_owned(),
+                    source,
+                })?,
+                format!("config {}", path.display()),
+            ),
+            None => (String::new(), "config".to_owned()),
+        };
+        let syntax = |e: toml::de::Error| ConfigError::Syntax {
+            origin: origin.clone(),
+            message: one_line(&e.to_string()),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(syntax)?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let config: Self = table.try_into().map_err(syntax)?;
+        config
+            .validate()
+            .map_err(|problem| ConfigError::OutOfRange {
+                origin: origin.clone(),
+                problem,
+            })?;
+        Ok(config)
+    }
+
+    /// Parses and checks config text.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let origin = || "config".to_owned();
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            origin: origin(),
+            message: one_line(&e.to_string()),
+        })?;
+        config
+            .validate()
+            .map_err(|problem| ConfigError::OutOfRange {
+                origin: origin(),
+                problem,
+            })?;
+        Ok(config)
+    }
+}
+
+fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ConfigError> {
+    let usage = || ConfigError::Override {
+        assignment: assignment.to_owned(),
+    };
+    let (key, value) = assignment.split_once('=').ok_or_else(usage)?;
+    let (section, field) = key.trim().split_once('.').ok_or_else(usage)?;
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_owned()));
+    let section = table
+        .entry(section.to_owned())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    match section {
+        toml::Value::Table(t) => {
+            t.insert(field.to_owned(), parsed);
+            Ok(())
+        }
+        _ => Err(usage()),
+    }
+}
+
+/// toml's messages span several lines (a source excerpt); keep them on one.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.chars().all(|c| "|^ ".contains(c)))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::*;
+
+    #[test]
+    fn parses_sections_and_defaults() {
+        let c = ExperimentConfig::parse("[run]\nseed = 3\n[buffer]\nswitch = \"steps\"\n").unwrap();
+        assert_eq!(c.run.seed, 3);
+        assert_eq!(c.buffer.switch, SwitchRule::Steps);
+        assert_eq!(c.buffer.top_fraction, 0.01);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_one_line_errors() {
+        let e = ExperimentConfig::parse("[buffer]\ntop_fractoin = 0.1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("top_fractoin"), "{e}");
+        assert!(!e.contains('\n'));
+        let e = ExperimentConfig::parse("[buffer]\ntop_fraction = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("out of range"), "{e}");
+        let e = ExperimentConfig::parse("[nonsense]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nonsense"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_configs_parse() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let c = ExperimentConfig::load(&path).unwrap();
+                if path.ends_with("toy_montezuma.toml") {
+                    // Table 2 and 3: Δt 4, satisfactory 11,600.
+                    assert_eq!(c.env.name, "toy-montezuma");
+                    assert_eq!(c.dtsil.delta_t, 4);
+                    assert_eq!(c.buffer.satisfactory_return, 11_600.0);
+                }
+                seen += 1;
+            }
+        }
+        assert!(seen >= 2);
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key() {
+        let e = ExperimentConfig::parse("[dtsil]\ndelta_t = 20\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dtsil.delta_t"), "{e}");
+        let e = ExperimentConfig::parse("[actors]\nenvs = 0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("actors.envs"), "{e}");
+        let e = ExperimentConfig::parse("[ppo]\ngamma = 1.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ppo.gamma"), "{e}");
+        let e = ExperimentConfig::parse("[sil]\nalpha = -1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sil.alpha"), "{e}");
+        let e = ExperimentConfig::parse("[sil]\nbatch_segments = 0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sil.batch_segments"), "{e}");
+    }
+
+    #[test]
+    fn overrides_apply_and_are_checked() {
+        let sets = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let c = ExperimentConfig::load_with(None, &sets(&["buffer.switch=steps", "run.seed=9"]))
+            .unwrap();
+        assert_eq!(c.buffer.switch, SwitchRule::Steps);
+        assert_eq!(c.run.seed, 9);
+        let e = ExperimentConfig::load_with(None, &sets(&["buffer.nope=1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nope"), "{e}");
+        let e = ExperimentConfig::load_with(None, &sets(&["seed"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("section.key=value"), "{e}");
+        let e = ExperimentConfig::load_with(Some(Path::new("/no/such.toml")), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/no/such.toml"), "{e}");
+    }
+
+    #[test]
+    fn algos_parse_by_name_and_say_what_they_use() {
+        let c = ExperimentConfig::parse("[run]\nalgo = \"ppo-exp\"\n").unwrap();
+        assert_eq!(c.run.algo, Algo::PpoExp);
+        assert_eq!(ExperimentConfig::default().run.algo, Algo::Dtsil);
+        for algo in Algo::ALL {
+            assert_eq!(algo.name().parse::<Algo>(), Ok(algo));
+        }
+        let flags = |a: Algo| (a.imitates(), a.count_bonus(), a.self_imitates());
+        assert_eq!(flags(Algo::Dtsil), (true, false, false));
+        assert_eq!(flags(Algo::DtsilExp), (true, true, false));
+        assert_eq!(flags(Algo::Ppo), (false, false, false));
+        assert_eq!(flags(Algo::PpoExp), (false, true, false));
+        assert_eq!(flags(Algo::PpoSil), (false, false, true));
+        let e = "ppo-sill".parse::<Algo>().unwrap_err();
+        assert!(
+            e.contains("ppo-sill") && e.contains("dtsil, dtsil-exp, ppo, ppo-exp, ppo-sil"),
+            "{e}"
+        );
+        let e = ExperimentConfig::parse("[run]\nalgo = \"a2c\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("a2c") && !e.contains('\n'), "{e}");
+    }
+}
