@@ -1,0 +1,207 @@
+//! A [`SequenceBatch`] as the tensors a training step works on, the forward pass over them,
+//! and the per-step targets laid out time-major.
+
+use super::*;
+
+/// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
+/// encoded once.
+pub(super) struct Prepared {
+    pub(super) b: usize,
+    pub(super) t: usize,
+    /// Features per step, `[B, F]` each.
+    pub(super) xs: Vec<Tensor<2>>,
+    h0: Tensor<2>,
+    pub(super) keep: Vec<Option<Tensor<2>>>,
+    pub(super) demo: DemoEncoding,
+    /// `[n, 1]`; padding rows hold action 0.
+    pub(super) actions: Tensor<2, Int>,
+    /// Host copy of `actions`, time-major.
+    pub(super) actions_host: Vec<u32>,
+    pub(super) mask: Tensor<1>,
+    pub(super) mask_host: Vec<f32>,
+    pub(super) count: f32,
+}
+
+impl Prepared {
+    /// Time-major row r = t·B + b of batch-major index b·T + t.
+    pub(super) fn batch_index(&self, row: usize) -> usize {
+        (row % self.b) * self.t + row / self.b
+    }
+}
+
+/// Reorders per-step values from batch-major (b·T + t) to time-major (t·B + b).
+pub(super) fn time_major<T: Copy>(v: &[T], b: usize, t: usize, width: usize) -> Vec<T> {
+    let mut out = Vec::with_capacity(v.len());
+    for step in 0..t {
+        for seq in 0..b {
+            let i = (seq * t + step) * width;
+            out.extend_from_slice(&v[i..i + width]);
+        }
+    }
+    out
+}
+
+pub(super) fn tensor1(v: Vec<f32>, device: &Device) -> Tensor<1> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), device)
+}
+
+pub(super) fn tensor2(v: Vec<f32>, shape: [usize; 2], device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// The network's output for a prepared batch, split into its parts.
+pub(super) struct Output {
+    /// `[n, A]`.
+    pub(super) log_probs: Tensor<2>,
+    /// `[n]`.
+    pub(super) values: Tensor<1>,
+    /// `[n, A + 1]`, logits then value.
+    pub(super) raw: Tensor<2>,
+}
+
+pub(super) fn prepare(
+    net: &Net,
+    c: &PolicyConfig,
+    batch: &SequenceBatch,
+    device: &Device,
+) -> Prepared {
+    batch.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+    let (b, t, l, f) = (batch.b, batch.t, c.demo_len, c.feature_dim);
+    let chunk = l * f;
+
+    // Most steps of a sequence share a chunk, so the demo GRU runs once per distinct chunk.
+    let mut unique: HashMap<Vec<u32>, i32> = HashMap::new();
+    let mut chunks: Vec<&[f32]> = Vec::new();
+    let mut index = Vec::with_capacity(b * t);
+    for step in 0..t {
+        for seq in 0..b {
+            let i = seq * t + step;
+            let features = &batch.demo_features[i * chunk..(i + 1) * chunk];
+            let key: Vec<u32> = features.iter().map(|x| x.to_bits()).collect();
+            let id = *unique.entry(key).or_insert_with(|| {
+                chunks.push(features);
+                (chunks.len() - 1) as i32
+            });
+            index.push(id);
+        }
+    }
+    let demo_xs = (0..l)
+        .map(|i| {
+            let rows: Vec<f32> = chunks
+                .iter()
+                .flat_map(|c| &c[i * f..(i + 1) * f])
+                .copied()
+                .collect();
+            tensor2(rows, [chunks.len(), f], device)
+        })
+        .collect();
+    let encoded = net.encode_demo(demo_xs);
+    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [b * t]), device);
+    let demo = encoded.select(index);
+
+    let keep = (0..t)
+        .map(|step| {
+            let factors: Vec<f32> = (0..b)
+                .map(|seq| {
+                    if batch.reset[seq * t + step] {
+                        0.0
+                    } else {
+                        1.0
+                    }
+                })
+                .collect();
+            factors
+                .contains(&0.0)
+                .then(|| tensor2(factors, [b, 1], device))
+        })
+        .collect();
+
+    let mask_host = time_major(&batch.mask, b, t, 1);
+    let actions_host: Vec<u32> = time_major(&batch.actions, b, t, 1)
+        .into_iter()
+        .zip(&mask_host)
+        .map(|(a, &m)| if m == 0.0 { 0 } else { a })
+        .collect();
+    let actions_i: Vec<i32> = actions_host.iter().map(|&a| a as i32).collect();
+    let count = mask_host.iter().sum::<f32>().max(1.0);
+    Prepared {
+        b,
+        t,
+        xs: time_major(&batch.features, b, t, f)
+            .chunks_exact(b * f)
+            .map(|rows| tensor2(rows.to_vec(), [b, f], device))
+            .collect(),
+        h0: tensor2(batch.h0.clone(), [b, c.hidden], device),
+        keep,
+        demo,
+        actions: Tensor::<2, Int>::from_data(TensorData::new(actions_i, [b * t, 1]), device),
+        actions_host,
+        mask: tensor1(mask_host.clone(), device),
+        mask_host,
+        count,
+    }
+}
+
+pub(super) fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
+    let raw = net.sequence(&p.demo, p.h0.clone(), &p.xs, &p.keep);
+    let (n, a) = (p.b * p.t, c.n_actions());
+    let log_probs = log_softmax(raw.clone().narrow(1, 0, a), 1);
+    let values = raw.clone().narrow(1, a, 1).reshape([n]);
+    Output {
+        log_probs,
+        values,
+        raw,
+    }
+}
+
+/// Advantages normalised over the real steps (mean 0, std 1), as ppo2 does per minibatch;
+/// padding gets 0.
+pub(super) fn normalise_advantages(adv: &[f32], mask: &[f32]) -> Vec<f32> {
+    let count = mask.iter().sum::<f32>().max(1.0);
+    let mean = adv.iter().zip(mask).map(|(a, m)| a * m).sum::<f32>() / count;
+    let var = adv
+        .iter()
+        .zip(mask)
+        .map(|(a, m)| m * (a - mean) * (a - mean))
+        .sum::<f32>()
+        / count;
+    let std = var.sqrt();
+    adv.iter()
+        .zip(mask)
+        .map(|(a, &m)| {
+            if m == 0.0 {
+                0.0
+            } else {
+                (a - mean) / (std + 1e-8)
+            }
+        })
+        .collect()
+}
+
+/// A time-major copy of a target with padding zeroed, so garbage there cannot reach the loss.
+pub(super) fn target(v: &[f32], p: &Prepared) -> Vec<f32> {
+    time_major(v, p.b, p.t, 1)
+        .into_iter()
+        .zip(&p.mask_host)
+        .map(|(x, &m)| if m == 0.0 { 0.0 } else { x })
+        .collect()
+}
+
+/// Fraction of real SL steps whose arg-max action is the demo's action.
+pub(super) fn sl_accuracy(raw: &[f32], p: &Prepared, a: usize) -> f32 {
+    let mut hits = 0.0f32;
+    for (row, out) in raw.chunks_exact(a + 1).enumerate() {
+        if p.mask_host[row] == 0.0 {
+            continue;
+        }
+        let logits = &out[..a];
+        let best = (0..a)
+            .max_by(|&i, &j| logits[i].total_cmp(&logits[j]).then(j.cmp(&i)))
+            .expect("at least one action");
+        if best == p.actions_host[row] as usize {
+            hits += 1.0;
+        }
+    }
+    hits / p.count
+}
