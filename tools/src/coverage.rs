@@ -11,6 +11,8 @@ use image::RgbImage;
 use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
 use std::path::Path;
 
+use crate::Error;
+
 /// One picture: the buffer after the first episodes that add up to `env_steps` steps.
 pub struct Coverage {
     pub env_steps: u64,
@@ -21,18 +23,21 @@ pub struct Coverage {
 
 /// The buffer's coverage of the run in `run_dir` at each of `points` (env steps, ascending
 /// or not); an error names a point the run never reached.
-pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, String> {
+pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, Error> {
     let config = ExperimentConfig::load(&run_dir.join(CONFIG_FILE))?;
     let mut env = make_env(
         &config.env.name,
         config.env.map.as_deref(),
         config.env.warmup,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     // The objects drawn are those of an episode's start.
     env.reset(0);
-    let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX)
-        .map_err(|e| format!("{e} (is {} a run folder?)", run_dir.display()))?;
+    let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX).map_err(|source| {
+        Error::EpisodeLog {
+            run_dir: run_dir.to_owned(),
+            source,
+        }
+    })?;
     let mut points = points.to_vec();
     points.sort_unstable();
     let mut buffer = TrajectoryBuffer::new();
@@ -41,10 +46,10 @@ pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, String>
     for point in points {
         while steps < point {
             let Some(episode) = episodes.next() else {
-                return Err(format!(
-                    "the run in {} has {steps} env steps in its episode log: ask for points up to {steps}",
-                    run_dir.display()
-                ));
+                return Err(Error::PointNotReached {
+                    run_dir: run_dir.to_owned(),
+                    steps,
+                });
             };
             buffer.update(episode);
             steps += episode.steps.len() as u64;

@@ -2,4 +2,7 @@
 //! coverage pictures ([`coverage`]), drawn by `dtsil-plot`.
 
 pub mod coverage;
+mod error;
 pub mod plot;
+
+pub use error::Error;

@@ -1,32 +1,26 @@
-//! Learning-curve plots in the style of the paper's Fig. 4, rendered straight to PNG.
+//! Learning-curve plots in the style of the paper's Fig. 4, drawn with `plotters` to PNG.
 //!
 //! A figure is a grid of [`Panel`]s; each panel holds [`Curve`]s that are either one run's
 //! [`Series`] or a group of runs (several seeds of one algorithm). A group is drawn as its mean
-//! curve in a dark colour over a light min–max band of the same hue, so the spread between seeds
-//! stays visible the way the paper shows it. Text comes from an embedded 8×8 bitmap font, so the
-//! output does not depend on the fonts installed on the machine.
+//! curve over a light min–max band of the same hue, so the spread between seeds stays visible
+//! the way the paper shows it. Text is set in DejaVu Sans, embedded in the binary, so the output
+//! does not depend on the fonts (or fontconfig) of the machine.
 //!
-//! Metrics come from JSON-lines files (one object per line) read with [`read_metrics`] and turned
-//! into series with [`series`].
+//! Series come from the learner's metrics files, read with
+//! [`protocol::metrics::read_metrics`] and turned into points with [`series`] (a metric known
+//! at compile time) or [`named_metric`] (a metric the user names).
 
-mod canvas;
-mod font;
-mod glob;
-mod legend;
-mod metrics;
-mod palette;
 mod panel;
+mod patterns;
 mod render;
 mod resample;
-mod ticks;
+mod series;
 
-pub use glob::expand_glob;
-pub use metrics::{read_metrics, series};
-pub use palette::{BAND_ALPHA, band_colour, curve_colour};
-pub use panel::X_LABEL;
+pub use panel::{BAND_ALPHA, X_LABEL, curve_colour};
+pub use patterns::expand_glob;
 pub use render::{PANEL_HEIGHT, PANEL_WIDTH, TITLE_HEIGHT, render, save_png};
 pub use resample::{GRID_POINTS, GroupPoint, resample_group};
-pub use ticks::{format_tick, nice_step, nice_ticks};
+pub use series::{named_metric, series};
 
 /// One labelled sequence of `(x, y)` points, e.g. one run's metric against environment steps.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,14 +1,15 @@
-//! Behaviour of `tools::plot`: metrics reading, series extraction, group resampling, ticks,
-//! glob expansion and rendering.
+//! Behaviour of `tools::plot`: series from metrics lines, group resampling, glob expansion, and
+//! what the rendered pictures show (sizes, curve colours, bands, text, legend placement).
 
 use std::fs;
 use std::path::PathBuf;
 
 use image::{Rgb, RgbImage};
-use serde_json::json;
+use protocol::metrics::Metrics;
+use tools::Error;
 use tools::plot::{
-    self, Curve, PANEL_HEIGHT, PANEL_WIDTH, Panel, Series, TITLE_HEIGHT, band_colour, curve_colour,
-    expand_glob, format_tick, nice_step, nice_ticks, read_metrics, resample_group, series,
+    self, BAND_ALPHA, Curve, PANEL_HEIGHT, PANEL_WIDTH, Panel, Series, TITLE_HEIGHT, curve_colour,
+    expand_glob, named_metric, resample_group, series,
 };
 
 /// A fresh, empty directory for one test.
@@ -19,10 +20,6 @@ fn scratch_dir(name: &str) -> PathBuf {
     dir
 }
 
-fn count(image: &RgbImage, colour: Rgb<u8>) -> usize {
-    image.pixels().filter(|&&p| p == colour).count()
-}
-
 fn single(label: &str, points: &[(f64, f64)]) -> Series {
     Series {
         label: label.to_string(),
@@ -30,72 +27,47 @@ fn single(label: &str, points: &[(f64, f64)]) -> Series {
     }
 }
 
-#[test]
-fn plot_read_metrics_parses_lines_and_skips_blank_ones() {
-    let dir = scratch_dir("read");
-    let path = dir.join("metrics.jsonl");
-    fs::write(
-        &path,
-        "{\"env_steps\": 1}\n\n  \n{\"env_steps\": 2, \"x\": null}\n",
-    )
-    .unwrap();
-    let rows = read_metrics(&path).unwrap();
-    assert_eq!(
-        rows,
-        vec![json!({"env_steps": 1}), json!({"env_steps": 2, "x": null})]
-    );
+fn line(env_steps: u64, best_return: Option<f64>) -> Metrics {
+    Metrics {
+        env_steps,
+        best_return,
+        distinct_embeddings: env_steps / 10,
+        ..Metrics::default()
+    }
 }
 
 #[test]
-fn plot_read_metrics_names_file_and_line_of_a_bad_line() {
-    let dir = scratch_dir("bad-line");
-    let path = dir.join("metrics.jsonl");
-    fs::write(
-        &path,
-        "{\"env_steps\": 1}\n\n{\"env_steps\": oops}\n{\"env_steps\": 3}\n",
-    )
-    .unwrap();
-    let error = read_metrics(&path).unwrap_err();
-    assert!(error.contains(&format!("{}:3:", path.display())), "{error}");
-    assert!(!error.contains('\n'), "{error}");
-}
-
-#[test]
-fn plot_read_metrics_skips_only_an_unterminated_last_line() {
-    let dir = scratch_dir("partial");
-    let path = dir.join("metrics.jsonl");
-    fs::write(&path, "{\"env_steps\": 1}\n{\"env_ste").unwrap();
-    assert_eq!(read_metrics(&path).unwrap(), vec![json!({"env_steps": 1})]);
-
-    fs::write(&path, "{\"env_steps\": 1}\n{\"env_ste\n").unwrap();
-    assert!(read_metrics(&path).unwrap_err().contains(":2:"));
-}
-
-#[test]
-fn plot_read_metrics_reports_a_missing_file() {
-    let error = read_metrics("/nonexistent/metrics.jsonl").unwrap_err();
-    assert!(
-        error.starts_with("cannot read /nonexistent/metrics.jsonl"),
-        "{error}"
-    );
-}
-
-#[test]
-fn plot_series_skips_nulls_and_rows_without_the_fields_and_sorts_by_x() {
-    let rows = vec![
-        json!({"env_steps": 300, "best_return": 2.0}),
-        json!({"env_steps": 100, "best_return": 1}),
-        json!({"env_steps": 200, "best_return": null}),
-        json!({"event": "checkpoint", "best_return": 9}),
-        json!({"env_steps": null, "best_return": 9}),
-        json!({"env_steps": 400}),
-        json!({"env_steps": 500, "best_return": "n/a"}),
-        json!([1, 2]),
-        json!({"env_steps": 50, "best_return": -1.5}),
+fn plot_series_takes_the_metric_where_it_has_a_value_sorted_by_env_steps() {
+    let lines = [
+        line(300, Some(2.0)),
+        line(100, Some(1.0)),
+        line(200, None),
+        line(400, Some(f64::NAN)),
+        line(50, Some(-1.5)),
     ];
-    let s = series(&rows, "env_steps", "best_return", "run");
+    let s = series(&lines, "run", |m| m.best_return);
     assert_eq!(s.label, "run");
     assert_eq!(s.points, vec![(50.0, -1.5), (100.0, 1.0), (300.0, 2.0)]);
+}
+
+#[test]
+fn plot_named_metric_reads_the_field_a_user_names() {
+    let lines = [line(100, Some(1.0)), line(200, None)];
+    let best = named_metric("best_return").unwrap();
+    assert_eq!(series(&lines, "r", &best).points, vec![(100.0, 1.0)]);
+    // Integer fields are numbers too.
+    let distinct = named_metric("distinct_embeddings").unwrap();
+    assert_eq!(
+        series(&lines, "r", &distinct).points,
+        vec![(100.0, 10.0), (200.0, 20.0)]
+    );
+    let Err(error) = named_metric("best_reward") else {
+        panic!("an unknown metric was accepted");
+    };
+    assert!(matches!(error, Error::UnknownMetric { .. }), "{error}");
+    let message = error.to_string();
+    assert!(message.contains("\"best_reward\""), "{message}");
+    assert!(message.contains("best_return"), "{message}");
 }
 
 #[test]
@@ -147,25 +119,9 @@ fn plot_group_resampling_of_a_single_x_or_no_points() {
 }
 
 #[test]
-fn plot_ticks_are_round_numbers_with_engineering_labels() {
-    assert_eq!(nice_step(4.6e6, 6), 1e6);
-    assert_eq!(nice_step(0.95, 5), 0.2);
-    assert_eq!(nice_step(11.0, 5), 2.5);
-    assert_eq!(nice_ticks(0.0, 4.6e6, 1e6), vec![0.0, 1e6, 2e6, 3e6, 4e6]);
-    assert_eq!(nice_ticks(0.1, 0.7, 0.2), vec![0.2, 0.4, 0.6]);
-    assert_eq!(format_tick(1.5e6, 5e5), "1.5M");
-    assert_eq!(format_tick(2e6, 5e5), "2M");
-    assert_eq!(format_tick(500_000.0, 5e5), "500k");
-    assert_eq!(format_tick(0.0, 5e5), "0");
-    assert_eq!(format_tick(0.25, 0.25), "0.25");
-    assert_eq!(format_tick(-2.0, 2.0), "-2");
-    assert_eq!(format_tick(3e9, 1e9), "3G");
-}
-
-#[test]
 fn plot_glob_expands_wildcards_in_any_component() {
     let dir = scratch_dir("glob");
-    for run in ["dtsil-2", "dtsil-1", "ppo-1"] {
+    for run in ["dtsil-2", "dtsil-1", "ppo-1", ".dtsil-hidden"] {
         fs::create_dir_all(dir.join(run)).unwrap();
         fs::write(dir.join(run).join("metrics.jsonl"), "").unwrap();
     }
@@ -177,13 +133,21 @@ fn plot_glob_expands_wildcards_in_any_component() {
             dir.join("dtsil-2/metrics.jsonl")
         ]
     );
-    let last_component = format!("{}/ppo-1/*.jsonl", dir.display());
+    let last_component = format!("{}/ppo-?/*.jsonl", dir.display());
     assert_eq!(
         expand_glob(&last_component).unwrap(),
         vec![dir.join("ppo-1/metrics.jsonl")]
     );
+    // As in a shell, a wildcard does not match a leading '.'.
+    let all = format!("{}/*/metrics.jsonl", dir.display());
+    assert_eq!(expand_glob(&all).unwrap().len(), 3);
+
     let none = format!("{}/sil-*/metrics.jsonl", dir.display());
-    assert!(expand_glob(&none).unwrap_err().contains("no files match"));
+    let error = expand_glob(&none).unwrap_err().to_string();
+    assert_eq!(error, format!("no files match {none}"));
+    let broken = format!("{}/[dtsil/metrics.jsonl", dir.display());
+    let error = expand_glob(&broken).unwrap_err().to_string();
+    assert!(error.starts_with("bad file pattern"), "{error}");
     // Without wildcards the path is kept, so reading it reports the real problem.
     assert_eq!(
         expand_glob("missing.jsonl").unwrap(),
@@ -199,19 +163,56 @@ fn panel(curves: Vec<Curve>) -> Panel {
     }
 }
 
+/// Whether `p` shows `colour`: the picture is drawn larger and scaled down, so only the middle
+/// of a line keeps its colour exactly and its edges blend with what lies beside it.
+fn shows(p: Rgb<u8>, colour: Rgb<u8>) -> bool {
+    (0..3).all(|i| p.0[i].abs_diff(colour.0[i]) <= 24)
+}
+
+fn count(image: &RgbImage, colour: Rgb<u8>) -> usize {
+    image.pixels().filter(|&&p| shows(p, colour)).count()
+}
+
+/// Pixels of text or axes: grey and darker than the grid, unlike the palette's colours.
+fn is_ink(p: Rgb<u8>) -> bool {
+    let [r, g, b] = p.0.map(i32::from);
+    r.max(g).max(b) < 200 && (r - g).abs() < 12 && (g - b).abs() < 12
+}
+
+/// How many pixels of `image` in columns `xs` and rows `ys` satisfy `test`.
+fn count_in(
+    image: &RgbImage,
+    xs: std::ops::Range<u32>,
+    ys: std::ops::Range<u32>,
+    test: impl Fn(Rgb<u8>) -> bool,
+) -> usize {
+    ys.flat_map(|y| xs.clone().map(move |x| (x, y)))
+        .filter(|&(x, y)| test(*image.get_pixel(x, y)))
+        .count()
+}
+
+/// The colour a band of curve `index` has over the white background, give or take rounding.
+fn is_band(p: Rgb<u8>, index: usize) -> bool {
+    let curve = curve_colour(index);
+    (0..3).all(|i| {
+        let expected = 255.0 * (1.0 - BAND_ALPHA) + f64::from(curve.0[i]) * BAND_ALPHA;
+        (f64::from(p.0[i]) - expected).abs() <= 2.0
+    })
+}
+
 #[test]
 fn plot_render_sizes_the_grid_from_panels_columns_and_title() {
     let one = || panel(vec![Curve::Single(single("a", &[(0.0, 0.0), (1e6, 1.0)]))]);
-    let image = plot::render(&[one(), one(), one()], 2, "Key-Door-Treasure");
+    let image = plot::render(&[one(), one(), one()], 2, "Key-Door-Treasure").unwrap();
     assert_eq!(
         image.dimensions(),
         (2 * PANEL_WIDTH, TITLE_HEIGHT + 2 * PANEL_HEIGHT)
     );
 
-    let untitled = plot::render(&[one()], 4, "");
+    let untitled = plot::render(&[one()], 4, "").unwrap();
     assert_eq!(untitled.dimensions(), (PANEL_WIDTH, PANEL_HEIGHT));
 
-    let nothing = plot::render(&[], 2, "");
+    let nothing = plot::render(&[], 2, "").unwrap();
     assert_eq!(nothing.dimensions(), (PANEL_WIDTH, PANEL_HEIGHT));
 }
 
@@ -226,16 +227,18 @@ fn plot_render_draws_every_curve_in_its_palette_colour() {
             ))
         })
         .collect();
-    let image = plot::render(&[panel(curves)], 1, "");
+    let image = plot::render(&[panel(curves)], 1, "").unwrap();
     for i in 0..4 {
-        // Far more than the legend swatch alone (24 × 3 pixels).
-        assert!(count(&image, curve_colour(i)) > 300, "curve {i} missing");
+        // Far more than the legend swatch alone (22 × 3 pixels).
+        let pixels = count(&image, curve_colour(i));
+        assert!(pixels > 300, "curve {i} missing: {pixels} pixels");
     }
     assert_ne!(curve_colour(0), curve_colour(1));
 }
 
 #[test]
-fn plot_render_draws_a_group_as_mean_line_over_a_band() {
+fn plot_render_draws_a_group_as_mean_line_over_a_lighter_band() {
+    // Seeds 4 apart: the band runs from 0..4 up to 4..8 and the mean through its middle.
     let seeds = vec![
         single("s0", &[(0.0, 0.0), (1e6, 2.0), (2e6, 4.0)]),
         single("s1", &[(0.0, 4.0), (1e6, 6.0), (2e6, 8.0)]),
@@ -244,13 +247,79 @@ fn plot_render_draws_a_group_as_mean_line_over_a_band() {
         label: "dtsil".to_string(),
         runs: seeds,
     };
-    let other = Curve::Single(single("ppo", &[(0.0, 1.0), (2e6, 1.0)]));
-    let image = plot::render(&[panel(vec![group, other])], 1, "");
-    // The band spans a quarter to a half of the plot height over its whole width.
-    assert!(count(&image, band_colour(0)) > 20_000);
-    assert!(count(&image, curve_colour(0)) > 300);
-    assert!(count(&image, curve_colour(1)) > 300);
-    assert_ne!(band_colour(0), curve_colour(0));
+    let image = plot::render(&[panel(vec![group])], 1, "").unwrap();
+    // Across the middle of the plot, top to bottom: band, the mean line, band again.
+    let column = PANEL_WIDTH / 2 + 20;
+    let rows = |test: &dyn Fn(Rgb<u8>) -> bool| -> Vec<u32> {
+        (0..PANEL_HEIGHT)
+            .filter(|&y| test(*image.get_pixel(column, y)))
+            .collect()
+    };
+    let line = rows(&|p| shows(p, curve_colour(0)));
+    let band = rows(&|p| is_band(p, 0));
+    assert!(!line.is_empty(), "no mean line in column {column}");
+    let (line_top, line_bottom) = (line[0], line[line.len() - 1]);
+    let above = band.iter().filter(|&&y| y < line_top).count();
+    let below = band.iter().filter(|&&y| y > line_bottom).count();
+    // A band of 4 reward units is over a third of the plot's height, about 100 pixels.
+    assert!(
+        above > 30 && below > 30,
+        "band above {above}, below {below}"
+    );
+    let lightness = |p: Rgb<u8>| p.0.iter().map(|&c| u32::from(c)).sum::<u32>();
+    let band_pixel = *image.get_pixel(column, band[0]);
+    assert!(lightness(band_pixel) > lightness(curve_colour(0)) + 100);
+}
+
+#[test]
+fn plot_render_labels_title_ticks_and_axes_in_the_embedded_font() {
+    let curve = Curve::Single(single("a", &[(0.0, 0.0), (4.6e6, 8.0)]));
+    let image = plot::render(&[panel(vec![curve])], 1, "Key-Door-Treasure").unwrap();
+    let (width, height) = image.dimensions();
+    // The figure title, centred in its bar.
+    let title: Vec<u32> = (0..TITLE_HEIGHT)
+        .flat_map(|y| (0..width).map(move |x| (x, y)))
+        .filter(|&(x, y)| is_ink(*image.get_pixel(x, y)))
+        .map(|(x, _)| x)
+        .collect();
+    assert!(title.len() > 200, "title has {} pixels", title.len());
+    let centre = (title.iter().min().unwrap() + title.iter().max().unwrap()) / 2;
+    assert!(centre.abs_diff(width / 2) < 10, "title centred at {centre}");
+    // Left of the plot: the axis name, then the tick labels; under it: tick labels, then the
+    // axis name.
+    let rows = TITLE_HEIGHT + 60..height - 60;
+    let y_name = count_in(&image, 0..30, rows.clone(), is_ink);
+    let y_ticks = count_in(&image, 30..62, rows, is_ink);
+    let columns = 100..width - 40;
+    let x_ticks = count_in(&image, columns.clone(), height - 54..height - 36, is_ink);
+    let x_name = count_in(&image, columns, height - 32..height, is_ink);
+    eprintln!("{y_name} {y_ticks} {x_ticks} {x_name}");
+    for (what, pixels) in [
+        ("y axis name", y_name),
+        ("y tick labels", y_ticks),
+        ("x tick labels", x_ticks),
+        ("x axis name", x_name),
+    ] {
+        assert!(pixels > 40, "{what}: {pixels} pixels of text");
+    }
+}
+
+#[test]
+fn plot_render_puts_the_legend_where_the_curves_leave_room() {
+    // Text inside the plot area (right of the y labels, above the x labels) is the legend's.
+    let legend_side = |points: &[(f64, f64)]| {
+        let curve = Curve::Single(single("a run with a long label", points));
+        let image = plot::render(&[panel(vec![curve])], 1, "").unwrap();
+        let half = PANEL_HEIGHT / 2;
+        let left = count_in(&image, 80..PANEL_WIDTH / 2, 40..half, is_ink);
+        let right = count_in(&image, PANEL_WIDTH / 2..PANEL_WIDTH - 30, 40..half, is_ink);
+        assert!(left.max(right) > 100, "no legend text: {left} / {right}");
+        if left > right { "left" } else { "right" }
+    };
+    let rising = [(0.0, 0.0), (1e6, 1.0), (2e6, 8.0)];
+    let falling = [(0.0, 8.0), (1e6, 1.0), (2e6, 0.0)];
+    assert_eq!(legend_side(&rising), "left");
+    assert_eq!(legend_side(&falling), "right");
 }
 
 #[test]
@@ -259,13 +328,21 @@ fn plot_render_copes_with_panels_without_data() {
         label: "dtsil".to_string(),
         runs: vec![single("s0", &[])],
     }]);
-    let image = plot::render(&[empty, panel(Vec::new())], 2, "t");
+    let image = plot::render(&[empty, panel(Vec::new())], 2, "t").unwrap();
     assert_eq!(
         image.dimensions(),
         (2 * PANEL_WIDTH, TITLE_HEIGHT + PANEL_HEIGHT)
     );
-    // Only the legend swatch (24 × 10 pixels less its line) is band-coloured: no band drawn.
-    assert!(count(&image, band_colour(0)) <= 24 * 10);
+    // Only the legend swatch (22 × 12 pixels) is band-coloured: no band drawn.
+    let band = image.pixels().filter(|&&p| is_band(p, 0)).count();
+    assert!(band <= 22 * 12, "{band} band pixels");
+    // "no data" is written across the middle of each plot.
+    let middle = TITLE_HEIGHT + PANEL_HEIGHT / 2;
+    for panel in 0..2 {
+        let x = panel * PANEL_WIDTH;
+        let note = count_in(&image, x + 200..x + 440, middle - 30..middle + 10, is_ink);
+        assert!(note > 200, "panel {panel}: no note ({note} pixels)");
+    }
 }
 
 #[test]
@@ -281,5 +358,6 @@ fn plot_save_png_writes_a_readable_png() {
     );
 
     let error = plot::save_png(&[], 1, "", dir.join("no/such/dir/x.png")).unwrap_err();
-    assert!(error.starts_with("cannot write"), "{error}");
+    assert!(matches!(error, Error::WritePng { .. }), "{error}");
+    assert!(error.to_string().starts_with("cannot write"), "{error}");
 }

@@ -4,6 +4,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use image::RgbImage;
+use protocol::metrics::Metrics;
 use tools::plot::{PANEL_HEIGHT, PANEL_WIDTH, TITLE_HEIGHT, curve_colour};
 
 fn scratch_dir(name: &str) -> PathBuf {
@@ -20,30 +22,24 @@ fn dtsil_plot(args: &[&str]) -> Output {
         .unwrap()
 }
 
-/// A plausible run: 100 log lines with the Fig. 4 fields (imitation success null at first) and
-/// an unrelated record now and then.
+/// A plausible run: 100 metrics lines, imitation success and SL accuracy unset at first.
 fn write_run(path: &Path, seed: u32) {
     fs::create_dir_all(path.parent().unwrap()).unwrap();
     let mut text = String::new();
     for i in 1..=100u32 {
-        let steps = i * 20_000 + seed * 1_000;
         let progress = f64::from(i) / 100.0;
-        let success = if i < 10 {
-            "null".to_string()
-        } else {
-            format!("{}", progress * 0.9)
+        let line = Metrics {
+            updates: u64::from(i),
+            env_steps: u64::from(i * 20_000 + seed * 1_000),
+            env_steps_per_s: 1500.0,
+            avg_return_last40: Some(8.0 * progress + f64::from(seed) * 0.3),
+            best_return: Some((8.0 * progress).ceil() + f64::from(seed) * 0.5),
+            distinct_embeddings: u64::from(i * 3 + seed),
+            imitation_success_last40: (i >= 10).then_some(progress * 0.9),
+            ..Metrics::default()
         };
-        text.push_str(&format!(
-            "{{\"env_steps\": {steps}, \"avg_return_last40\": {}, \"best_return\": {}, \
-             \"distinct_embeddings\": {}, \"imitation_success_last40\": {success}, \
-             \"env_steps_per_s\": 1500.0}}\n",
-            8.0 * progress + f64::from(seed) * 0.3,
-            (8.0 * progress).ceil(),
-            i * 3 + seed,
-        ));
-        if i % 10 == 0 {
-            text.push_str("{\"event\": \"checkpoint\"}\n");
-        }
+        text.push_str(&serde_json::to_string(&line).unwrap());
+        text.push('\n');
     }
     fs::write(path, text).unwrap();
 }
@@ -54,6 +50,19 @@ fn stderr(output: &Output) -> String {
 
 fn png_size(path: &Path) -> (u32, u32) {
     image::open(path).unwrap().to_rgb8().dimensions()
+}
+
+/// How many pixels of `image` in the rectangle at `(x0, y0)` show curve `index`'s colour
+/// (give or take the blending at a line's edges).
+fn curve_pixels(image: &RgbImage, index: usize, (x0, y0): (u32, u32), (w, h): (u32, u32)) -> usize {
+    let colour = curve_colour(index);
+    (y0..y0 + h)
+        .flat_map(|y| (x0..x0 + w).map(move |x| (x, y)))
+        .filter(|&(x, y)| {
+            let p = image.get_pixel(x, y);
+            (0..3).all(|i| p.0[i].abs_diff(colour.0[i]) <= 24)
+        })
+        .count()
 }
 
 #[test]
@@ -75,6 +84,13 @@ fn plot_cli_curves_writes_the_four_panel_figure() {
         png_size(&out),
         (2 * PANEL_WIDTH, TITLE_HEIGHT + 2 * PANEL_HEIGHT)
     );
+    // Every one of the four panels has the run's curve in it.
+    let image = image::open(&out).unwrap().to_rgb8();
+    for (column, row) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+        let corner = (column * PANEL_WIDTH, TITLE_HEIGHT + row * PANEL_HEIGHT);
+        let curve = curve_pixels(&image, 0, corner, (PANEL_WIDTH, PANEL_HEIGHT));
+        assert!(curve > 300, "panel ({column}, {row}): {curve} curve pixels");
+    }
 }
 
 #[test]
@@ -98,10 +114,13 @@ fn plot_cli_compare_writes_one_png_per_metric_from_globs() {
     ]);
     assert!(output.status.success(), "{}", stderr(&output));
     for field in ["avg_return_last40", "best_return"] {
-        assert_eq!(
-            png_size(&out_dir.join(format!("{field}.png"))),
-            (PANEL_WIDTH, PANEL_HEIGHT)
-        );
+        let path = out_dir.join(format!("{field}.png"));
+        assert_eq!(png_size(&path), (PANEL_WIDTH, PANEL_HEIGHT));
+        let image = image::open(&path).unwrap().to_rgb8();
+        for label in 0..2 {
+            let curve = curve_pixels(&image, label, (0, 0), image.dimensions());
+            assert!(curve > 300, "{field}: label {label} has {curve} pixels");
+        }
     }
     assert_eq!(fs::read_dir(&out_dir).unwrap().count(), 2);
 }
@@ -112,6 +131,7 @@ fn failure(args: &[&str]) -> String {
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
     let message = stderr(&output);
     assert_eq!(message.trim_end().lines().count(), 1, "{message}");
+    assert!(message.starts_with("error: "), "{message}");
     message
 }
 
@@ -119,11 +139,8 @@ fn failure(args: &[&str]) -> String {
 fn plot_cli_names_the_bad_line_of_a_metrics_file() {
     let dir = scratch_dir("bad-json");
     let metrics = dir.join("metrics.jsonl");
-    fs::write(
-        &metrics,
-        "{\"env_steps\": 1, \"best_return\": 0}\n{\"env_steps\": 2,\n{}\n",
-    )
-    .unwrap();
+    let good = serde_json::to_string(&Metrics::default()).unwrap();
+    fs::write(&metrics, format!("{good}\n{{\"env_steps\": 2,\n{good}\n")).unwrap();
     let out = dir.join("x.png");
     let message = failure(&[
         "curves",
@@ -149,7 +166,7 @@ fn plot_cli_reports_a_missing_metrics_file() {
         out.to_str().unwrap(),
         missing.to_str().unwrap(),
     ]);
-    assert!(message.contains("cannot read"), "{message}");
+    assert!(message.contains("cannot open metrics file"), "{message}");
     assert!(message.contains("nope.jsonl"), "{message}");
 
     let pattern = format!("dtsil={}/dtsil-*/metrics.jsonl", dir.display());
@@ -161,7 +178,10 @@ fn plot_cli_reports_a_missing_metrics_file() {
         "best_return",
         &pattern,
     ]);
-    assert!(message.contains("no files match"), "{message}");
+    assert!(
+        message.contains(&format!("no files match {}/dtsil-*", dir.display())),
+        "{message}"
+    );
 }
 
 #[test]
@@ -180,7 +200,19 @@ fn plot_cli_fails_on_a_metric_without_data() {
     ]);
     assert!(message.contains("no sl_accuracy data"), "{message}");
 
-    fs::write(&metrics, "{\"env_steps\": 1, \"policy_loss\": 0.5}\n").unwrap();
+    let message = failure(&[
+        "compare",
+        "--out-dir",
+        dir.to_str().unwrap(),
+        "--metric",
+        "best_return,sl_acc",
+        &run,
+    ]);
+    assert!(message.contains("unknown metric \"sl_acc\""), "{message}");
+    assert!(message.contains("sl_accuracy"), "{message}");
+
+    // An empty file: no panel has anything to draw.
+    fs::write(&metrics, "").unwrap();
     let out = dir.join("x.png");
     let message = failure(&[
         "curves",
@@ -227,7 +259,12 @@ fn plot_cli_compare_keeps_label_colours_when_a_label_lacks_the_metric() {
     let dir = scratch_dir("colours");
     let without = dir.join("ppo/metrics.jsonl");
     fs::create_dir_all(without.parent().unwrap()).unwrap();
-    fs::write(&without, "{\"env_steps\": 1000, \"best_return\": 1}\n").unwrap();
+    let line = Metrics {
+        env_steps: 1000,
+        best_return: Some(1.0),
+        ..Metrics::default()
+    };
+    fs::write(&without, serde_json::to_string(&line).unwrap() + "\n").unwrap();
     let with = dir.join("dtsil/metrics.jsonl");
     write_run(&with, 0);
     let out_dir = dir.join("results");
@@ -245,10 +282,14 @@ fn plot_cli_compare_keeps_label_colours_when_a_label_lacks_the_metric() {
     let image = image::open(out_dir.join("imitation_success_last40.png"))
         .unwrap()
         .to_rgb8();
-    let count = |c| image.pixels().filter(|&&p| p == c).count();
+    let size = image.dimensions();
+    let (first, second) = (
+        curve_pixels(&image, 0, (0, 0), size),
+        curve_pixels(&image, 1, (0, 0), size),
+    );
     // The second label keeps the second colour; the first colour is only in its legend swatch.
-    assert!(count(curve_colour(1)) > 300);
-    assert!(count(curve_colour(0)) <= 24 * 3);
+    assert!(second > 300, "{second} pixels of the second colour");
+    assert!(first <= 22 * 3, "{first} pixels of the first colour");
 }
 
 #[test]

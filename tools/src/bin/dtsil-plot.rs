@@ -10,30 +10,44 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use protocol::metrics::{Metrics, read_metrics};
 use serde_json::Value;
+use tools::Error;
 use tools::plot::{self, Curve, Panel, Series};
 
-/// The x field of every plot.
-const X_FIELD: &str = "env_steps";
+/// One panel of Fig. 4: the metric, its field name in metrics.jsonl, panel title, y-axis label.
+struct Fig4Panel {
+    metric: fn(&Metrics) -> Option<f64>,
+    field: &'static str,
+    title: &'static str,
+    y_label: &'static str,
+}
 
-/// The panels of Fig. 4: field, panel title, y-axis label.
-const FIG4_PANELS: [(&str, &str, &str); 4] = [
-    (
-        "avg_return_last40",
-        "Average reward (last 40 episodes)",
-        "reward",
-    ),
-    ("best_return", "Best episode reward", "reward"),
-    (
-        "distinct_embeddings",
-        "Distinct state embeddings",
-        "embeddings",
-    ),
-    (
-        "imitation_success_last40",
-        "Imitation success ratio (last 40)",
-        "success ratio",
-    ),
+const FIG4_PANELS: [Fig4Panel; 4] = [
+    Fig4Panel {
+        metric: |m| m.avg_return_last40,
+        field: "avg_return_last40",
+        title: "Average reward (last 40 episodes)",
+        y_label: "reward",
+    },
+    Fig4Panel {
+        metric: |m| m.best_return,
+        field: "best_return",
+        title: "Best episode reward",
+        y_label: "reward",
+    },
+    Fig4Panel {
+        metric: |m| Some(m.distinct_embeddings as f64),
+        field: "distinct_embeddings",
+        title: "Distinct state embeddings",
+        y_label: "embeddings",
+    },
+    Fig4Panel {
+        metric: |m| m.imitation_success_last40,
+        field: "imitation_success_last40",
+        title: "Imitation success ratio (last 40)",
+        y_label: "success ratio",
+    },
 ];
 
 #[derive(Parser)]
@@ -109,7 +123,12 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let result = match Cli::parse().command {
+    let command = Cli::parse().command;
+    experiment::report::run_main(|| run(command).map_err(|e| e.to_string()))
+}
+
+fn run(command: Command) -> Result<(), Error> {
+    match command {
         Command::Curves {
             out,
             title,
@@ -126,54 +145,54 @@ fn main() -> ExitCode {
             at,
             run_dir,
         } => coverage(out_dir.as_deref().unwrap_or(&run_dir), &at, &run_dir),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("dtsil-plot: {message}");
-            ExitCode::FAILURE
-        }
     }
+}
+
+fn create_dir(dir: &Path) -> Result<(), Error> {
+    fs::create_dir_all(dir).map_err(|source| Error::CreateDir {
+        path: dir.to_owned(),
+        source,
+    })
 }
 
 /// A panel of a field missing from the run is drawn as "no data" (and reported on stderr),
 /// since a run may not have logged every metric yet; only a run with none of them fails.
-fn curves(out: &Path, title: Option<String>, metrics: &Path) -> Result<(), String> {
-    let rows = plot::read_metrics(metrics)?;
+fn curves(out: &Path, title: Option<String>, metrics: &Path) -> Result<(), Error> {
+    let lines = read_metrics(metrics)?;
     let label = metrics.display().to_string();
     let mut panels = Vec::new();
     let mut missing = Vec::new();
-    for (field, title, y_label) in FIG4_PANELS {
-        let series = plot::series(&rows, X_FIELD, field, &label);
+    for panel in &FIG4_PANELS {
+        let series = plot::series(&lines, &label, panel.metric);
         if series.points.is_empty() {
-            missing.push(field);
+            missing.push(panel.field);
         }
         panels.push(Panel {
-            title: title.to_string(),
-            y_label: y_label.to_string(),
+            title: panel.title.to_string(),
+            y_label: panel.y_label.to_string(),
             curves: vec![Curve::Single(series)],
         });
     }
     if missing.len() == FIG4_PANELS.len() {
-        return Err(format!(
-            "no data in {label}: no line has {X_FIELD} together with any of {}",
-            missing.join(", ")
-        ));
+        return Err(Error::NoCurveData {
+            file: label,
+            fields: missing.join(", "),
+        });
     }
     for field in missing {
-        eprintln!("dtsil-plot: warning: no {field} data in {label}");
+        eprintln!("warning: no {field} data in {label}");
     }
     plot::save_png(&panels, 2, &title.unwrap_or(label), out)?;
     println!("{}", out.display());
     Ok(())
 }
 
-fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), String> {
+fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), Error> {
     let pictures = tools::coverage::coverage(run_dir, points)?;
-    fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    create_dir(out_dir)?;
     for picture in pictures {
         let path = out_dir.join(format!("coverage-{}.png", picture.env_steps));
-        envs::render::save_png(&picture.image, &path).map_err(|e| e.to_string())?;
+        envs::render::save_png(&picture.image, &path)?;
         println!("{} ({} entries)", path.display(), picture.entries);
     }
     Ok(())
@@ -181,25 +200,29 @@ fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), String
 
 /// A label without data for a metric is reported on stderr and shown as such in the legend; a
 /// metric no label has data for fails.
-fn compare(out_dir: &Path, metrics: &[String], runs: &[String]) -> Result<(), String> {
+fn compare(out_dir: &Path, fields: &[String], runs: &[String]) -> Result<(), Error> {
+    let metrics = fields
+        .iter()
+        .map(|field| plot::named_metric(field))
+        .collect::<Result<Vec<_>, _>>()?;
     let groups = labelled_files(runs)?;
-    let mut cache: HashMap<PathBuf, Vec<Value>> = HashMap::new();
+    let mut cache: HashMap<PathBuf, Vec<Metrics>> = HashMap::new();
     for (_, files) in &groups {
         for file in files {
             if !cache.contains_key(file) {
-                cache.insert(file.clone(), plot::read_metrics(file)?);
+                cache.insert(file.clone(), read_metrics(file)?);
             }
         }
     }
-    fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    create_dir(out_dir)?;
 
-    for field in metrics {
+    for (field, metric) in fields.iter().zip(&metrics) {
         let mut curves = Vec::new();
         let mut missing = Vec::new();
         for (label, files) in &groups {
             let runs: Vec<Series> = files
                 .iter()
-                .map(|file| plot::series(&cache[file], X_FIELD, field, &file.display().to_string()))
+                .map(|file| plot::series(&cache[file], &file.display().to_string(), metric))
                 .collect();
             if runs.iter().all(|run| run.points.is_empty()) {
                 missing.push(label.as_str());
@@ -212,18 +235,18 @@ fn compare(out_dir: &Path, metrics: &[String], runs: &[String]) -> Result<(), St
             });
         }
         if missing.len() == groups.len() {
-            return Err(format!(
-                "no {field} data (with {X_FIELD}) in any input file"
-            ));
+            return Err(Error::NoMetricData {
+                field: field.clone(),
+            });
         }
         for label in missing {
-            eprintln!("dtsil-plot: warning: no {field} data for {label}");
+            eprintln!("warning: no {field} data for {label}");
         }
         let (title, y_label) = FIG4_PANELS
             .iter()
-            .find(|(known, _, _)| known == field)
-            .map_or((field.as_str(), field.as_str()), |&(_, title, y_label)| {
-                (title, y_label)
+            .find(|panel| panel.field == field)
+            .map_or((field.as_str(), field.as_str()), |panel| {
+                (panel.title, panel.y_label)
             });
         let panel = Panel {
             title: title.to_string(),
@@ -238,7 +261,7 @@ fn compare(out_dir: &Path, metrics: &[String], runs: &[String]) -> Result<(), St
 }
 
 /// Prints the Markdown table of `Command::Table`.
-fn table(optimum: f64, runs: &[String]) -> Result<(), String> {
+fn table(optimum: f64, runs: &[String]) -> Result<(), Error> {
     println!(
         "| method | runs | best return | avg return (last 40) | distinct embeddings | reached {optimum} | env steps to it |"
     );
@@ -247,12 +270,16 @@ fn table(optimum: f64, runs: &[String]) -> Result<(), String> {
         let summaries = files
             .iter()
             .map(|file| {
-                let text = fs::read_to_string(file)
-                    .map_err(|e| format!("cannot read {}: {e}", file.display()))?;
-                serde_json::from_str::<Value>(&text)
-                    .map_err(|e| format!("{} is not a summary.json: {e}", file.display()))
+                let text = fs::read_to_string(file).map_err(|source| Error::Read {
+                    path: file.clone(),
+                    source,
+                })?;
+                serde_json::from_str::<Value>(&text).map_err(|source| Error::Summary {
+                    path: file.clone(),
+                    source,
+                })
             })
-            .collect::<Result<Vec<Value>, String>>()?;
+            .collect::<Result<Vec<Value>, Error>>()?;
         let field = |name: &str| -> Vec<f64> {
             summaries.iter().filter_map(|s| s[name].as_f64()).collect()
         };
@@ -316,13 +343,13 @@ fn spread(values: &[f64], centre: fn(&mut [f64]) -> f64) -> String {
 }
 
 /// Parses `LABEL=FILES` arguments into labels (in first-seen order) with their expanded files.
-fn labelled_files(args: &[String]) -> Result<Vec<(String, Vec<PathBuf>)>, String> {
+fn labelled_files(args: &[String]) -> Result<Vec<(String, Vec<PathBuf>)>, Error> {
     let mut groups: Vec<(String, Vec<PathBuf>)> = Vec::new();
     for arg in args {
         let (label, patterns) = arg
             .split_once('=')
             .filter(|(label, patterns)| !label.is_empty() && !patterns.is_empty())
-            .ok_or_else(|| format!("expected LABEL=FILES, got {arg:?}"))?;
+            .ok_or_else(|| Error::RunArgument(arg.clone()))?;
         let mut files = Vec::new();
         for pattern in patterns.split(',').filter(|p| !p.is_empty()) {
             files.extend(plot::expand_glob(pattern)?);
