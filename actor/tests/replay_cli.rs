@@ -78,8 +78,9 @@ fn replay_walks_toy_montezuma_into_a_trap() {
     ]);
     let v = json(&out);
     assert_eq!(v["return"], 0);
+    // The trap at (4, 6) ends the episode with the agent still on (5, 6).
     let last = &v["steps"][5];
-    assert_eq!(last["embedding"], serde_json::json!([0, 4, 6, 0]));
+    assert_eq!(last["embedding"], serde_json::json!([0, 5, 6, 0]));
     assert_eq!(last["done"], true);
 }
 

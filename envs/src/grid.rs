@@ -194,8 +194,10 @@ impl GridEnv {
         let mut ends = false;
         match cell {
             Cell::Wall => return (0, false),
+            // One life: the episode ends before the agent stands on the trap, so a trap cell
+            // is never a position and never an embedding.
+            Cell::Trap => return (0, true),
             Cell::Floor => {}
-            Cell::Trap => ends = true,
             Cell::Apple | Cell::Key | Cell::Door | Cell::Treasure => {
                 let bit = 1u64 << level.object_bit[index];
                 if state.taken & bit == 0 {

@@ -150,16 +150,19 @@ fn toy_montezuma_return_11600_is_reachable_within_1000_steps() {
 }
 
 #[test]
-fn toy_montezuma_traps_end_the_episode_without_reward() {
+fn toy_montezuma_traps_end_the_episode_where_the_agent_stood() {
     let mut env = toy_mr(0);
     env.reset(0);
-    // Down the start room's middle corridor, then left onto the trap at (4, 6).
+    // Down the start room's middle corridor to (5, 6), then left into the trap at (4, 6):
+    // the episode ends without reward and the agent is still on the cell it moved from.
     assert_eq!(run(&mut env, &[1, 1, 1, 1, 1]), (0.0, false));
+    assert_eq!(env.embedding(), e(&[0, 5, 6, 0]));
     let t = env.step(Action::Discrete(2)).unwrap();
     assert_eq!(
         (t.embedding, t.reward, t.done),
-        (e(&[0, 4, 6, 0]), 0.0, true)
+        (e(&[0, 5, 6, 0]), 0.0, true)
     );
+    assert_eq!(env.embedding(), e(&[0, 5, 6, 0]));
 }
 
 #[test]
