@@ -465,3 +465,27 @@ fn objects_are_where_the_map_puts_them() {
         ]
     );
 }
+
+#[test]
+fn toy_montezuma_random_play_never_stands_on_a_trap() {
+    use rand::{RngExt, SeedableRng};
+    let mut env = toy_mr(5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut trap_ends = 0;
+    for episode in 0..300 {
+        env.reset(episode);
+        loop {
+            let t = env.step(Action::Discrete(rng.random_range(0..5))).unwrap();
+            let pos = env
+                .position_of(&t.embedding)
+                .expect("a position of the level");
+            assert_ne!(env.level().cell(pos), Cell::Trap, "{:?}", t.embedding);
+            if t.done {
+                // Neither the time limit nor the treasure room: a trap ended it.
+                trap_ends += usize::from(env.elapsed() < env.time_limit() && t.reward == 0.0);
+                break;
+            }
+        }
+    }
+    assert!(trap_ends > 0, "random play never met a trap");
+}
