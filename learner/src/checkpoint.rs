@@ -14,8 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"DTSILLRN";
-const FORMAT_VERSION: u32 = 2;
+use protocol::run_folder::{CHECKPOINT_MAGIC as MAGIC, CHECKPOINT_VERSION as FORMAT_VERSION};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearnerState {

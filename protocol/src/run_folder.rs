@@ -18,6 +18,11 @@ pub const BUFFER_DIR: &str = "buffer";
 /// The learning curves `dtsil-run` draws at the end.
 pub const CURVES_FILE: &str = "curves.png";
 
+/// The learner checkpoint's framing ([`crate::framed`]): what a supervisor checks before it
+/// resumes a run from it.
+pub const CHECKPOINT_MAGIC: &[u8; 8] = b"DTSILLRN";
+pub const CHECKPOINT_VERSION: u32 = 2;
+
 /// The previous checkpoint, kept next to `path` as `<path>.prev`.
 pub fn previous(path: &Path) -> PathBuf {
     let mut name = path.file_name().unwrap_or_default().to_owned();

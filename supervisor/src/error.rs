@@ -38,6 +38,12 @@ pub enum SupervisorError {
         path.display()
     )]
     MissingBinary { path: PathBuf },
+    /// The run folder's checkpoint and the one before it are both damaged.
+    #[error(
+        "checkpoint {} is corrupt ({why}), and so is the one before it: move both away to start this run folder afresh, or continue another run folder",
+        path.display()
+    )]
+    CorruptCheckpoint { path: PathBuf, why: String },
     #[error("cannot create run folder {}: {source}; pass a writable folder with --run-dir", path.display())]
     CreateRunFolder {
         path: PathBuf,

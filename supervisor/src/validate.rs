@@ -6,6 +6,8 @@
 use crate::members::Role;
 use crate::{Plan, SupervisorError};
 use experiment::config::ExperimentConfig;
+use protocol::framed::{self, FrameError};
+use protocol::run_folder::{self, CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 
@@ -15,7 +17,27 @@ pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
     let text = config_text(&plan.config)?;
     check_env(&plan.config)?;
     check_binaries(&plan.bin_dir)?;
+    check_checkpoint(&plan.run_dir)?;
     Ok(text)
+}
+
+/// A run folder being continued holds a checkpoint the learner can resume from: the latest,
+/// or else the one before it (the learner falls back on that one itself).
+fn check_checkpoint(run_dir: &Path) -> Result<(), SupervisorError> {
+    let latest = run_dir.join(run_folder::CHECKPOINT_FILE);
+    let previous = run_folder::previous(&latest);
+    if !latest.exists() && !previous.exists() {
+        return Ok(());
+    }
+    let damage = |path: &Path| match framed::read(path, CHECKPOINT_MAGIC, CHECKPOINT_VERSION) {
+        Ok(_) => None,
+        Err(FrameError::Io(e)) => Some(e.to_string()),
+        Err(FrameError::Damaged(why)) => Some(why),
+    };
+    match (damage(&latest), damage(&previous)) {
+        (Some(why), Some(_)) => Err(SupervisorError::CorruptCheckpoint { path: latest, why }),
+        _ => Ok(()),
+    }
 }
 
 /// The effective config as TOML, checked to read back as itself: the members read this
@@ -129,5 +151,31 @@ mod tests {
             let text = config_text(&config).unwrap();
             assert_eq!(ExperimentConfig::parse(&text).unwrap(), config, "{file}");
         }
+    }
+
+    #[test]
+    fn a_run_folder_continues_unless_both_its_checkpoints_are_damaged() {
+        let dir = scratch("ckpt");
+        assert!(check_checkpoint(&dir).is_ok(), "a new run folder");
+        let latest = dir.join(run_folder::CHECKPOINT_FILE);
+        let previous = run_folder::previous(&latest);
+        framed::write(&previous, CHECKPOINT_MAGIC, CHECKPOINT_VERSION, b"state").unwrap();
+        std::fs::write(&latest, b"DTSILLRN torn").unwrap();
+        assert!(
+            check_checkpoint(&dir).is_ok(),
+            "the learner falls back on the previous"
+        );
+        std::fs::write(&previous, b"not a checkpoint").unwrap();
+        let error = check_checkpoint(&dir).unwrap_err().to_string();
+        assert!(
+            error.contains("checkpoint.bin is corrupt") && error.contains("move both away"),
+            "{error}"
+        );
+        std::fs::remove_file(&previous).unwrap();
+        assert!(
+            check_checkpoint(&dir).is_err(),
+            "no previous to fall back on"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
