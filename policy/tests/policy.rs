@@ -346,21 +346,6 @@ fn checkpoint_resumes_training_identically() {
     );
 }
 
-/// Weights after a few PPO + SL steps from seed 17, as a digest.
-fn training_digest() -> u64 {
-    let c = config();
-    let mut t = Trainer::new(&c, 17, PpoHyper::default());
-    t.set_shards(2);
-    let batch = random_batch(&c, 32, 16, 4);
-    let sl = random_batch(&c, 32, 8, 5);
-    for i in 0..3 {
-        t.step(Some((&batch, &random_targets(32 * 16, i))), Some(&sl), 1.0);
-    }
-    t.weights().iter().fold(0xcbf29ce484222325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x100000001b3)
-    })
-}
-
 #[test]
 fn gradient_shards_split_the_step_without_changing_it() {
     let c = config();
@@ -458,37 +443,168 @@ fn behaviour_weights_scale_each_steps_surrogate() {
     assert_ne!(doubled_weights, plain_weights);
 }
 
-/// Run by `training_does_not_depend_on_the_thread_count` in a child process.
-#[test]
-#[ignore = "helper, run by training_does_not_depend_on_the_thread_count"]
-fn training_digest_child() {
-    println!("DIGEST {:016x}", training_digest());
+/// Shards per step where the order of the gradient sum shows: float addition is commutative,
+/// so two shards give the same sum in either order, but ((g0 + g1) + g2) + g3 and the same
+/// shards added as they finish differ in their last bits.
+const ORDER_SENSITIVE_SHARDS: usize = 4;
+
+/// Weights and per-step statistics after eight PPO + SL steps on the same batches, split
+/// into `shards` gradient shards.
+fn sharded_training(shards: usize) -> (Vec<u8>, Vec<TrainStats>) {
+    let c = config();
+    // A high rate and clipping out of the way, so that eight steps move the losses clearly.
+    let mut t = Trainer::new(
+        &c,
+        17,
+        PpoHyper {
+            lr: 1e-2,
+            max_grad_norm: 10.0,
+            ..PpoHyper::default()
+        },
+    );
+    t.set_shards(shards);
+    let batch = random_batch(&c, 24, 8, 4);
+    let targets = random_targets(24 * 8, 6);
+    let sl = random_batch(&c, 24, 8, 5);
+    let stats = (0..8)
+        .map(|_| t.step(Some((&batch, &targets)), Some(&sl), 1.0))
+        .collect();
+    (t.weights(), stats)
+}
+
+/// FNV-1a over the weights' bytes and the bits of every statistic.
+fn digest((weights, stats): &(Vec<u8>, Vec<TrainStats>)) -> String {
+    let stat_bytes = stats.iter().flat_map(|s| {
+        [
+            s.policy_loss,
+            s.value_loss,
+            s.entropy,
+            s.sl_loss,
+            s.sl_accuracy,
+            s.approx_kl,
+            s.clip_fraction,
+            s.grad_norm,
+        ]
+        .into_iter()
+        .flat_map(f32::to_le_bytes)
+    });
+    let hash = weights
+        .iter()
+        .copied()
+        .chain(stat_bytes)
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+    format!("{hash:016x}")
 }
 
 #[test]
-fn training_does_not_depend_on_the_thread_count() {
-    let digest = |threads: &str| {
-        let out = std::process::Command::new(std::env::current_exe().unwrap())
-            .args([
-                "training_digest_child",
-                "--exact",
-                "--ignored",
-                "--nocapture",
-                "--test-threads=1",
-            ])
-            .env("RAYON_NUM_THREADS", threads)
-            .output()
-            .expect("child test runs");
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "child failed: {stdout}");
-        stdout
-            .lines()
-            .find_map(|l| l.split("DIGEST ").nth(1).map(str::to_owned))
-            .expect("digest printed")
+#[ignore = "run in a child process by sharded_training_is_bit_identical_on_one_core_or_two"]
+fn sharded_training_digest_child() {
+    println!(
+        "DIGEST {}",
+        digest(&sharded_training(ORDER_SENSITIVE_SHARDS))
+    );
+}
+
+/// The digest [`sharded_training_digest_child`] prints, run in a child process started
+/// through `launcher` (e.g. `taskset -c 0`) or directly.
+fn digest_in_child(launcher: &[&str]) -> String {
+    let exe = std::env::current_exe().unwrap();
+    let mut command = match launcher {
+        [] => std::process::Command::new(&exe),
+        [program, args @ ..] => {
+            let mut c = std::process::Command::new(program);
+            c.args(args).arg(&exe);
+            c
+        }
     };
-    let one = digest("1");
-    assert_eq!(one, digest("2"));
-    assert_eq!(one, digest("4"));
+    let out = command
+        .args([
+            "sharded_training_digest_child",
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .output()
+        .expect("child test runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "child {launcher:?} failed: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // libtest may print the test's name on the same line first.
+    stdout
+        .lines()
+        .find_map(|l| l.split("DIGEST ").nth(1).map(str::to_owned))
+        .unwrap_or_else(|| panic!("child {launcher:?} printed no digest: {stdout}"))
+}
+
+/// Whether `taskset -c <cpus> true` runs here.
+fn taskset_runs(cpus: &str) -> bool {
+    std::process::Command::new("taskset")
+        .args(["-c", cpus, "true"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// Sharded steps race each other on threads of their own; the sum of their gradients must not
+/// depend on which finished first, so repeated runs, a process pinned to one core (where the
+/// shards run one after another in whatever order the scheduler picks) and one on two cores
+/// (where they overlap) all end with the same bits.
+#[test]
+fn sharded_training_is_bit_identical_on_one_core_or_two() {
+    // Every shard count learns: on the repeated batches both losses fall.
+    let runs: Vec<_> = [1, 2, ORDER_SENSITIVE_SHARDS]
+        .into_iter()
+        .map(|shards| (shards, sharded_training(shards)))
+        .collect();
+    for (shards, (_, stats)) in &runs {
+        let (first, last) = (stats[0], stats[stats.len() - 1]);
+        assert!(
+            last.sl_loss < 0.98 * first.sl_loss && last.policy_loss < first.policy_loss - 0.01,
+            "{shards} shards: SL loss went from {} to {}, PPO surrogate from {} to {}",
+            first.sl_loss,
+            last.sl_loss,
+            first.policy_loss,
+            last.policy_loss
+        );
+    }
+    // The shard count changes the bits (the order of float sums), so the comparisons below
+    // are between runs that could differ.
+    let reference = digest(&runs[2].1);
+    assert_ne!(digest(&runs[0].1), reference);
+
+    for run in 0..3 {
+        assert_eq!(
+            digest(&sharded_training(ORDER_SENSITIVE_SHARDS)),
+            reference,
+            "repeated run {run} in the same process"
+        );
+    }
+    assert_eq!(digest_in_child(&[]), reference, "child process");
+    if !taskset_runs("0") {
+        println!("taskset is not available: the one-core and two-core runs are skipped");
+        return;
+    }
+    assert_eq!(
+        digest_in_child(&["taskset", "-c", "0"]),
+        reference,
+        "child pinned to core 0"
+    );
+    if taskset_runs("0,1") {
+        assert_eq!(
+            digest_in_child(&["taskset", "-c", "0,1"]),
+            reference,
+            "child on cores 0 and 1"
+        );
+    } else {
+        println!(
+            "taskset -c 0,1 fails (fewer than two cores allowed): the two-core run is skipped"
+        );
+    }
 }
 
 #[test]

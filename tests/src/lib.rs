@@ -2,7 +2,10 @@
 //! own (a unique iceoryx2 prefix), so tests never see each other or a user's run.
 //!
 //! The binaries are those built next to the test executable (`cargo build --workspace
-//! --bins` first; `deploy/test.sh` does both).
+//! --bins` first; `deploy/test.sh` does both), and a test refuses one that is older than its
+//! sources ([`fresh`]).
+
+pub mod fresh;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,6 +18,9 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 /// Path of one of the project's binaries in the target dir of this test build.
+///
+/// # Panics
+/// If the binary is missing or older than a source it is built from.
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("the test knows where it runs");
     // target/<profile>/deps/<test> → target/<profile>/<name>
@@ -28,6 +34,7 @@ pub fn bin(name: &str) -> PathBuf {
         "{} is missing: run `cargo build --workspace --bins` before the tests (deploy/test.sh does)",
         path.display()
     );
+    fresh::assert_up_to_date(&path);
     path
 }
 

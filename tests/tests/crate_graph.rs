@@ -52,7 +52,10 @@ const FORBIDDEN: [&str; 6] = [
 fn the_learner_links_no_actor_and_no_simulator() {
     let tree = dependency_tree("learner");
     assert!(tree.contains("policy") && tree.contains("envs"), "{tree:?}");
-    let found: Vec<&str> = FORBIDDEN.into_iter().filter(|c| tree.contains(*c)).collect();
+    let found: Vec<&str> = FORBIDDEN
+        .into_iter()
+        .filter(|c| tree.contains(*c))
+        .collect();
     assert!(found.is_empty(), "the learner depends on {found:?}");
 }
 

@@ -5,8 +5,10 @@
 //! `deploy/fuzz.sh` runs 1,000,000 each, optimised): mutations of
 //! valid ones (bit flips, odd bytes, cuts, insertions, repeats, huge length prefixes) with
 //! their checksums made right again half of the time so that decoding goes past them, and
-//! random bytes. No input may panic, and none may make the decoder allocate more than
-//! 64 bytes per input byte plus 4 MiB at once.
+//! random bytes. No input may panic, none may make the decoder allocate more than 64 bytes
+//! per input byte plus 4 MiB at once, and each decoder must accept at least its share of
+//! inputs in [`MIN_ACCEPTED_PER_MILLION`]: a decoder that rejects nearly everything is only
+//! being fuzzed on its first check.
 
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::ledger::Ledger;
@@ -62,6 +64,37 @@ static ALLOCATOR: Counting = Counting;
 /// The allocation counter is process-wide: one target at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
+/// The fewest inputs per million each decoder must accept, about 40 % of what it accepted
+/// when measured (100,000 inputs in the test suite, 1,000,000 in `deploy/fuzz.sh`; the
+/// share is the same). Normal variation stays far above it; a seed that no longer decodes,
+/// or a checksum repair that no longer makes checksums right, falls to near zero.
+const MIN_ACCEPTED_PER_MILLION: [(&str, usize); 14] = [
+    ("episode", 24_000),            // measured 60,920
+    ("buffer request", 6_500),      // 16,260
+    ("buffer answer", 12_500),      // 31,000
+    ("rollout", 33_000),            // 84,060 with the segment check
+    ("weights message", 700),       // 1,800: the weights inside keep their own checksum
+    ("policy weights", 28_000),     // 69,850
+    ("trainer checkpoint", 16_500), // 41,850
+    ("learner checkpoint", 44_000), // 111,230
+    ("framed file", 17_500),        // 44,410
+    ("log record", 21_000),         // 53,460 through Alg. 2
+    ("snapshot", 31_000),           // 77,700 with the checks and serving
+    ("outbox", 8_000),              // 19,800
+    ("sil replay", 22_000),         // 55,720
+    ("config", 56_000),             // 140,740
+];
+
+/// The fewest of `n` inputs decoder `name` must accept.
+fn min_accepted(name: &str, n: usize) -> usize {
+    let per_million = MIN_ACCEPTED_PER_MILLION
+        .iter()
+        .find(|(decoder, _)| *decoder == name)
+        .unwrap_or_else(|| panic!("fuzz {name}: no entry in MIN_ACCEPTED_PER_MILLION"))
+        .1;
+    per_million * n / 1_000_000
+}
+
 fn inputs() -> usize {
     std::env::var("FUZZ_INPUTS")
         .ok()
@@ -116,13 +149,15 @@ fn mutate(seed: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
 }
 
 /// Runs `decode` on `inputs()` inputs made from `seeds`; `repair` (run on half of them)
-/// makes checksums right again. `decode` says whether it accepted the input.
+/// makes checksums right again. `decode` says whether it accepted the input; at least
+/// [`min_accepted`] of them must be.
 fn fuzz(name: &str, seeds: &[Vec<u8>], repair: impl Fn(&mut [u8]), decode: impl Fn(&[u8]) -> bool) {
     let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut rng = ChaCha8Rng::seed_from_u64(name.bytes().map(u64::from).sum());
     let (mut accepted, mut most, mut most_len) = (0usize, 0usize, 0usize);
     let started = Instant::now();
     let n = inputs();
+    let floor = min_accepted(name, n);
     for i in 0..n {
         let seed = &seeds[rng.random_range(0..seeds.len())];
         let mut input = mutate(seed, &mut rng);
@@ -136,11 +171,14 @@ fn fuzz(name: &str, seeds: &[Vec<u8>], repair: impl Fn(&mut [u8]), decode: impl 
         let hex: String = input.iter().take(256).map(|b| format!("{b:02x}")).collect();
         match result {
             Ok(ok) => accepted += usize::from(ok),
-            Err(_) => panic!("{name}: input {i} ({} bytes) panicked: {hex}", input.len()),
+            Err(_) => panic!(
+                "fuzz {name}: input {i} ({} bytes) panicked: {hex}",
+                input.len()
+            ),
         }
         assert!(
             used <= allocation_bound(input.len()),
-            "{name}: input {i} ({} bytes) allocated {used} bytes: {hex}",
+            "fuzz {name}: input {i} ({} bytes) allocated {used} bytes: {hex}",
             input.len()
         );
         if used > most {
@@ -148,8 +186,12 @@ fn fuzz(name: &str, seeds: &[Vec<u8>], repair: impl Fn(&mut [u8]), decode: impl 
         }
     }
     eprintln!(
-        "fuzz {name}: {n} inputs in {:.1} s, {accepted} accepted, at most {most} bytes allocated at once (for a {most_len}-byte input)",
+        "fuzz {name}: {n} inputs in {:.1} s, {accepted} accepted (at least {floor} required), at most {most} bytes allocated at once (for a {most_len}-byte input)",
         started.elapsed().as_secs_f64()
+    );
+    assert!(
+        accepted >= floor,
+        "fuzz {name}: only {accepted} of {n} inputs accepted, fewer than {floor}: its seeds no longer decode or its checksum repair no longer makes checksums right, so fuzzing stops at the first check"
     );
 }
 
