@@ -7,6 +7,7 @@
 
 pub mod fresh;
 
+use protocol::metrics::Metrics;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
@@ -316,12 +317,8 @@ fn collect(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
 }
 
 /// The learner's metrics of a run folder, a JSON object per update.
-pub fn metrics(dir: &Path) -> Vec<Value> {
-    fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+pub fn metrics(dir: &Path) -> Vec<Metrics> {
+    protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE)).unwrap()
 }
 
 /// The episodes of a run folder's buffer log (up to `limit`), as `dtsil-buffer dump` prints
@@ -350,11 +347,22 @@ pub fn dump(dir: &Path, limit: usize) -> Vec<Value> {
 
 /// True once no process of `run` is left.
 pub fn no_process_of(run: &str) -> bool {
-    let out = std::process::Command::new("pgrep")
-        .args(["-f", &format!("--run {run}")])
+    processes_of(run).is_empty()
+}
+
+/// The command lines of processes still running for `run`. The pattern goes after `--`:
+/// pgrep takes one that starts with `--` for an option of its own.
+pub fn processes_of(run: &str) -> String {
+    let out = Command::new("pgrep")
+        .args(["-a", "-f", "--", &format!("--run {run}")])
         .output()
-        .unwrap();
-    out.stdout.is_empty()
+        .expect("pgrep runs");
+    assert!(
+        out.status.code().is_some_and(|c| c <= 1),
+        "pgrep failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// Small settings so a run of a few ten thousand steps makes several updates even in a

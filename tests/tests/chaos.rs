@@ -38,12 +38,10 @@ fn pid_of(run: &str, role: &str) -> Option<u32> {
 
 /// Updates the learner's metrics show so far (0 before the first).
 fn updates_so_far(dir: &Path) -> u64 {
-    fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter_map(|l| l["updates"].as_u64())
-        .next_back()
+    // The file may not exist yet, and its last line may be half-written.
+    protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE))
+        .ok()
+        .and_then(|lines| lines.last().map(|l| l.updates))
         .unwrap_or(0)
 }
 
@@ -206,10 +204,7 @@ fn a_run_killed_20_times_loses_no_episode_and_counts_none_twice() {
         .collect();
     // A learner killed while it started never said it was up.
     assert!(!starts.is_empty() && starts.len() as u64 <= 1 + restarts["learner"]);
-    let updates: Vec<u64> = metrics(&dir)
-        .iter()
-        .map(|l| l["updates"].as_u64().unwrap())
-        .collect();
+    let updates: Vec<u64> = metrics(&dir).iter().map(|l| l.updates).collect();
     let mut resumed_at = vec![updates[0] - 1];
     for w in updates.windows(2) {
         if w[1] != w[0] + 1 {

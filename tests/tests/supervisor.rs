@@ -4,7 +4,7 @@
 use integration_tests::*;
 use std::fs;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 /// The member logs a started run leaves in its folder.
 const MEMBER_LOGS: [&str; 3] = ["buffer.log", "learner.log", "actor-0.log"];
@@ -15,21 +15,6 @@ fn dtsil_run(run: &str, dir: &Path, extra: &[&str]) -> Output {
     args.extend(extra.iter().map(|s| s.to_string()));
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     integration_tests::run("dtsil-run", &refs)
-}
-
-/// The command lines of processes still running for `run`. The pattern goes after `--`:
-/// pgrep takes one that starts with `--` for an option of its own.
-fn processes_of(run: &str) -> String {
-    let out = Command::new("pgrep")
-        .args(["-a", "-f", "--", &format!("--run {run}")])
-        .output()
-        .expect("pgrep runs");
-    assert!(
-        out.status.code().is_some_and(|c| c <= 1),
-        "pgrep failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// `dtsil-run` with `map_setting` (a `--set` value) exits 1 with one line on stderr, an
@@ -58,7 +43,6 @@ fn assert_rejected_before_start(tag: &str, map_setting: &str, path: &Path) {
     );
     let left = processes_of(&run);
     assert!(left.is_empty(), "{map_setting}: left running: {left}");
-    assert!(no_process_of(&run));
     let files = leftover_ipc_files(&run);
     assert!(
         files.is_empty(),

@@ -2,6 +2,7 @@
 //! actors on a run of their own, for a short budget.
 
 use integration_tests::*;
+use protocol::metrics::Metrics;
 use serde_json::Value;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -71,7 +72,7 @@ fn the_system_trains_and_stops_cleanly() {
     assert_eq!(lines.len() as u64, updates);
     assert_eq!(summary["algo"], "dtsil");
     assert!(
-        lines.iter().all(|l| l["count_bonus_mean"].is_null()),
+        lines.iter().all(|l| l.count_bonus_mean.is_none()),
         "DTSIL has no count bonus"
     );
     assert!(dir.join("checkpoint.bin").exists());
@@ -87,7 +88,7 @@ fn the_system_trains_and_stops_cleanly() {
 
 /// A 20,000-step run of a baseline `algo`, checked to have asked for no demonstration and
 /// trained on no SL batch; its run id, folder and metrics lines.
-fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Value>) {
+fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Metrics>) {
     let run = unique_run(algo);
     let dir = scratch_dir(&run).join("run");
     let summary = dtsil_run(&run, &dir, &["--algo", algo, "--steps", "20000"]);
@@ -101,7 +102,7 @@ fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Value>) {
     let lines = metrics(&dir);
     assert!(lines.len() >= 5, "{} updates", lines.len());
     assert!(
-        lines.iter().all(|l| l["sl_accuracy"].is_null()),
+        lines.iter().all(|l| l.sl_accuracy.is_none()),
         "{algo} trained on SL batches"
     );
     (run, dir, lines)
@@ -110,10 +111,7 @@ fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Value>) {
 #[test]
 fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
     let (run, _, lines) = baseline_run("ppo-exp");
-    let bonus: Vec<f64> = lines
-        .iter()
-        .map(|l| l["count_bonus_mean"].as_f64().unwrap())
-        .collect();
+    let bonus: Vec<f64> = lines.iter().map(|l| l.count_bonus_mean.unwrap()).collect();
     assert!(bonus.iter().all(|&b| b > 0.0 && b <= 1.0), "{bonus:?}");
     // Visits accumulate over the run, so the bonus falls as the embeddings grow familiar.
     assert!(bonus.last().unwrap() < &(bonus[0] * 0.5), "{bonus:?}");
@@ -124,25 +122,20 @@ fn a_baseline_runs_without_demonstrations_and_with_the_count_bonus() {
 #[test]
 fn ppo_sil_replays_its_own_better_than_expected_steps() {
     let (run, dir, lines) = baseline_run("ppo-sil");
-    assert!(lines.iter().all(|l| l["count_bonus_mean"].is_null()));
-    let replay: Vec<u64> = lines
-        .iter()
-        .map(|l| l["sil_replay_steps"].as_u64().unwrap())
-        .collect();
+    assert!(lines.iter().all(|l| l.count_bonus_mean.is_none()));
+    let replay: Vec<u64> = lines.iter().map(|l| l.sil_replay_steps.unwrap()).collect();
     // Segments join as their episodes end; the replay only grows until it is full.
     assert!(replay.windows(2).all(|w| w[0] <= w[1]), "{replay:?}");
     assert!(*replay.last().unwrap() > 5_000, "{replay:?}");
     let better: Vec<f64> = lines
         .iter()
-        .map(|l| l["sil_better_fraction"].as_f64().unwrap())
+        .map(|l| l.sil_better_fraction.unwrap())
         .collect();
     assert!(better.iter().all(|f| (0.0..=1.0).contains(f)), "{better:?}");
     // The apples pay before V has learned them: some replayed steps beat their value and
     // the policy term pulls towards them.
     assert!(
-        lines
-            .iter()
-            .any(|l| l["sil_policy_loss"].as_f64().unwrap() > 0.0),
+        lines.iter().any(|l| l.sil_policy_loss.unwrap() > 0.0),
         "no self-imitation happened"
     );
     // The buffer pictures of Fig. 5, rebuilt from the run's episode log.
@@ -200,7 +193,7 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
         serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     let second = dtsil_run(&run, &dir, &["--algo", "ppo-sil", "--steps", "26000"]);
     let continued = metrics(&dir);
-    let first_after = continued[lines.len()]["sil_replay_steps"].as_u64().unwrap();
+    let first_after = continued[lines.len()].sil_replay_steps.unwrap();
     assert!(
         first_after >= before,
         "{before} steps before, {first_after} after"
@@ -244,10 +237,7 @@ fn sync_mode_repeats_the_run_episode_for_episode() {
     );
     // On-policy: before each update's first gradient step the learner's policy is the one
     // the actors acted by, demo encodings included, so log π matches to rounding.
-    let kls: Vec<f64> = metrics(&da)
-        .iter()
-        .map(|l| l["behaviour_kl"].as_f64().unwrap())
-        .collect();
+    let kls: Vec<f64> = metrics(&da).iter().map(|l| l.behaviour_kl).collect();
     assert!(kls.len() >= 10, "{} updates", kls.len());
     assert!(
         kls.iter().all(|&kl| kl < 1e-9),
