@@ -16,7 +16,7 @@ bench_buffer() {
 }
 
 bench_envs() {
-    cargo bench -p actor --bench envs
+    cargo bench -p envs --bench envs
 }
 
 case "$what" in

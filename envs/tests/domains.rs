@@ -439,7 +439,7 @@ fn the_embedded_maps_equal_the_shared_definitions() {
         let text = std::fs::read_to_string(shared.join(file)).unwrap();
         assert_eq!(
             text, embedded,
-            "actor/maps/{file} differs from ../shared/envs/{file}"
+            "envs/maps/{file} differs from the shared definition ../shared/envs/{file}"
         );
     }
 }

@@ -1,5 +1,5 @@
 //! Activations written from `exp`, which flex vectorises; its own `tanh` is several times
-//! slower (DESIGN.md §7), and these forms keep the GRU's cost in the matrix products.
+//! slower (docs/design.md §16), and these forms keep the GRU's cost in the matrix products.
 
 use burn::tensor::Tensor;
 

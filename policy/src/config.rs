@@ -43,8 +43,8 @@ impl Head {
 /// version goes up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PolicyConfig {
-    /// Length of one embedding's float feature vector (3 for Key-Door-Treasure, 5 for Toy
-    /// Montezuma).
+    /// Length of one embedding's float feature vector, the env's `feature_dim` (33 for
+    /// Key-Door-Treasure, 27 for Toy Montezuma: position as one-hot rows and columns).
     pub feature_dim: usize,
     /// The action head.
     pub head: Head,

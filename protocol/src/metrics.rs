@@ -269,7 +269,11 @@ mod tests {
         drop(file);
         log.write(&line(4)).unwrap();
         let rest = tail.read_new().unwrap();
-        assert_eq!(rest.len(), 0, "the torn line and the next form one bad line");
+        assert_eq!(
+            rest.len(),
+            0,
+            "the torn line and the next form one bad line"
+        );
         log.write(&line(5)).unwrap();
         assert_eq!(tail.read_new().unwrap(), vec![line(5)]);
         std::fs::remove_dir_all(path.parent().unwrap()).unwrap();

@@ -1,4 +1,4 @@
-//! The actor process (docs/design.md §3): K envs stepped in lockstep with one batched forward
+//! The actor process (docs/design.md §4): K envs stepped in lockstep with one batched forward
 //! pass per step, demonstrations from the buffer at every episode start, Eq. 1's reward,
 //! episodes to the buffer, one rollout per round to the learner, newest weights between
 //! rounds.
