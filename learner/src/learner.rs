@@ -2,6 +2,7 @@
 //! baseline's), weights out after every update, checkpoints, metrics.
 
 use crate::batch::{self, Layout};
+use crate::buffer_requests::BufferRequests;
 use crate::checkpoint::{self, LearnerState};
 use crate::error::LearnerError;
 use crate::schedule::BetaSchedule;
@@ -11,20 +12,13 @@ use envs::{ActionSpace, Env, make_env};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
-use protocol::ipc::{BufferClient, Endpoint, WeightsPublisher};
+use protocol::ipc::{Endpoint, WeightsPublisher};
 use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
-use protocol::{
-    BufferRequest, BufferResponse, IpcError, Rollout, RunId, Stats, Weights, codec, framed,
-};
+use protocol::{IpcError, Rollout, RunId, Weights, codec, framed};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-
-const IPC_TIMEOUT: Duration = Duration::from_secs(60);
-/// Async mode: how long a request to the buffer may take before the learner goes on without
-/// it (SL batches left out, the last statistics reported) until the next update.
-const ANSWER_TIMEOUT: Duration = Duration::from_secs(2);
 
 pub struct Learner<'a> {
     config: ExperimentConfig,
@@ -32,7 +26,7 @@ pub struct Learner<'a> {
     layout: Layout,
     trainer: Trainer,
     state: LearnerState,
-    buffer: BufferClient<'a>,
+    buffer: BufferRequests<'a>,
     weights: WeightsPublisher,
     metrics: MetricsLog,
     run_dir: PathBuf,
@@ -41,12 +35,6 @@ pub struct Learner<'a> {
     rejected_rollouts: u64,
     /// This start of the learner, sent with its weights (versions restart from a checkpoint).
     incarnation: u64,
-    /// Async mode: since when the buffer service has not answered.
-    buffer_away_since: Option<Instant>,
-    /// The last statistics the buffer gave.
-    last_stats: Stats,
-    /// When the update in progress started.
-    update_started: Instant,
     /// PPO+SIL's replay of past steps (`algo = "ppo-sil"` only).
     sil: Option<SilReplay>,
 }
@@ -156,7 +144,7 @@ pub fn run_learner(
         env,
         trainer,
         state,
-        buffer: endpoint.buffer_client(false)?,
+        buffer: BufferRequests::new(endpoint.buffer_client(false)?, config.run.sync),
         weights: endpoint.weights_publisher()?,
         metrics: MetricsLog::open(&run_dir.join(METRICS_FILE))?,
         run_dir: run_dir.to_owned(),
@@ -164,9 +152,6 @@ pub fn run_learner(
         steps_at_start: None,
         rejected_rollouts: 0,
         incarnation: protocol::run::incarnation(),
-        buffer_away_since: None,
-        update_started: Instant::now(),
-        last_stats: Stats::default(),
         sil,
         config,
     };
@@ -214,7 +199,7 @@ pub fn run_learner(
             {
                 let mut round_rollouts = rounds.remove(&round).unwrap_or_default();
                 round_rollouts.sort_by_key(|r| r.actor);
-                if let Err(e) = learner.commit(round) {
+                if let Err(e) = learner.buffer.commit(round) {
                     return stopped_or(&endpoint, e.into(), &mut learner);
                 }
                 let batch = round_rollouts
@@ -299,88 +284,10 @@ impl Learner<'_> {
         Ok(())
     }
 
-    fn ask(&mut self, request: &BufferRequest) -> Result<BufferResponse, IpcError> {
-        self.buffer.request(request, IPC_TIMEOUT)
-    }
-
-    /// Async mode asks once per update while the buffer service is away (killed,
-    /// restarting) and goes on without its answer (`None`); sync mode waits for it.
-    fn ask_unless_away(
-        &mut self,
-        request: &BufferRequest,
-    ) -> Result<Option<BufferResponse>, IpcError> {
-        if self.config.run.sync {
-            return self.ask(request).map(Some);
-        }
-        if self
-            .buffer_away_since
-            .is_some_and(|t| t > self.update_started)
-        {
-            return Ok(None);
-        }
-        match self.buffer.request(request, ANSWER_TIMEOUT) {
-            Ok(answer) => {
-                if let Some(since) = self.buffer_away_since.take() {
-                    tracing::info!(
-                        "the buffer service is back after {:.1} s",
-                        since.elapsed().as_secs_f64()
-                    );
-                }
-                Ok(Some(answer))
-            }
-            Err(IpcError::Terminated) => Err(IpcError::Terminated),
-            Err(e) => {
-                if self.buffer_away_since.is_none() {
-                    tracing::warn!(
-                        "the buffer service does not answer ({e}): updating without SL batches until it is back"
-                    );
-                }
-                self.buffer_away_since = Some(Instant::now());
-                Ok(None)
-            }
-        }
-    }
-
-    fn buffer_stats(&mut self) -> Result<Stats, IpcError> {
-        match self.ask_unless_away(&BufferRequest::Stats)? {
-            Some(BufferResponse::Stats(s)) => {
-                self.last_stats = s.clone();
-                Ok(s)
-            }
-            None => Ok(self.last_stats.clone()),
-            Some(other) => Err(unexpected("stats", &other)),
-        }
-    }
-
-    /// Sync mode: the buffer ingests the round's episodes before anyone samples from it.
-    fn commit(&mut self, round: u64) -> Result<(), IpcError> {
-        match self.ask(&BufferRequest::Commit { round })? {
-            BufferResponse::Committed(_) => Ok(()),
-            other => Err(unexpected("commit", &other)),
-        }
-    }
-
-    /// Eq. 3's batch: windows of buffer trajectories starting at chunk starts.
+    /// Eq. 3's batch for one training step: buffer windows as sequences.
     fn sl_batch(&mut self, seed: u64) -> Result<Option<SequenceBatch>, IpcError> {
-        let d = &self.config.dtsil;
-        let step = (d.demo_len - d.delta_t).max(1) as u32;
-        let request = BufferRequest::SlBatch {
-            seed,
-            batch: d.sl_batch as u32,
-            window: step,
-            lookahead: d.delta_t as u32,
-            align: step,
-        };
-        match self.ask_unless_away(&request)? {
-            None => Ok(None),
-            Some(BufferResponse::SlBatch(windows)) if windows.is_empty() => Ok(None),
-            Some(BufferResponse::SlBatch(windows)) => Ok(Some(batch::sl_batch(
-                &windows,
-                self.env.as_ref(),
-                &self.layout,
-            ))),
-            Some(other) => Err(unexpected("SL batch", &other)),
-        }
+        let windows = self.buffer.sl_windows(seed, &self.config.dtsil)?;
+        Ok(windows.map(|w| batch::sl_batch(&w, self.env.as_ref(), &self.layout)))
     }
 
     /// One update: its plan drawn, the SL batch of each planned step fetched from the
@@ -388,7 +295,7 @@ impl Learner<'_> {
     /// line written.
     fn update(&mut self, batch: Vec<Queued>) -> Result<(), LearnerError> {
         let update_started = Instant::now();
-        self.update_started = update_started;
+        self.buffer.start_update(update_started);
         let batch = update::trainable(batch);
         let version = self.state.updates;
         let run_seed = self.config.run.seed;
@@ -423,7 +330,7 @@ impl Learner<'_> {
         );
         self.publish()?;
 
-        let stats = self.buffer_stats()?;
+        let stats = self.buffer.stats()?;
         let start = *self.steps_at_start.get_or_insert(stats.steps);
         let wall = self.started.elapsed().as_secs_f64();
         let sil = report.sil.as_ref();
@@ -458,7 +365,7 @@ impl Learner<'_> {
             segments: report.segments,
             steps_trained: report.steps,
             rollouts_rejected: self.rejected_rollouts,
-            buffer_away: self.buffer_away_since.is_some_and(|t| t > update_started),
+            buffer_away: self.buffer.away_during_update(),
             update_s: update_started.elapsed().as_secs_f64(),
         })?;
         if self
@@ -490,13 +397,6 @@ impl Learner<'_> {
             replay.save(&self.run_dir.join(sil::REPLAY_FILE))?;
         }
         Ok(())
-    }
-}
-
-fn unexpected(request: &'static str, answer: &BufferResponse) -> IpcError {
-    IpcError::UnexpectedAnswer {
-        request,
-        answer: format!("{answer:?}"),
     }
 }
 

@@ -10,6 +10,7 @@
 
 pub mod allocator;
 pub mod batch;
+pub mod buffer_requests;
 pub mod checkpoint;
 pub mod count_bonus;
 pub mod error;

@@ -1,4 +1,8 @@
 //! Behaviour of the policy crate through its public API.
+//!
+//! One file on purpose: every test shares the same small configs, random batches and
+//! reference computations (log-softmax, losses by hand), and a test binary per topic would
+//! link burn once more each, which the build budget of the suite cannot spare.
 
 use policy::{
     Inference, Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch,

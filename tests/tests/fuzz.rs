@@ -9,6 +9,9 @@
 //! per input byte plus 4 MiB at once, and each decoder must accept at least its share of
 //! inputs in [`MIN_ACCEPTED_PER_MILLION`]: a decoder that rejects nearly everything is only
 //! being fuzzed on its first check.
+//!
+//! One file for all decoders: they share the mutator, the allocation meter and the report,
+//! and deploy/fuzz.sh runs this file alone.
 
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::ledger::Ledger;
