@@ -30,9 +30,9 @@ struct Cli {
     /// Actor processes [default: the config's actors.count].
     #[arg(long, conflicts_with = "actors_per_core")]
     actors: Option<usize>,
-    /// Actor processes per core of this machine.
-    #[arg(long, value_name = "K")]
-    actors_per_core: Option<usize>,
+    /// Actor processes per core of this machine, e.g. 0.5 or 2 (rounded, at least one).
+    #[arg(long, value_name = "K", value_parser = positive_fraction)]
+    actors_per_core: Option<f64>,
     /// The run seed [default: the config's run.seed].
     #[arg(long)]
     seed: Option<u64>,
@@ -79,7 +79,8 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
         overrides.push(format!("run.algo=\"{algo}\""));
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if let Some(n) = cli.actors.or(cli.actors_per_core.map(|k| k * cores)) {
+    let per_core = |k: f64| ((k * cores as f64).round() as usize).max(1);
+    if let Some(n) = cli.actors.or(cli.actors_per_core.map(per_core)) {
         overrides.push(format!("actors.count={n}"));
     }
     let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)?;
@@ -128,4 +129,14 @@ fn run_id_for(run_dir: &std::path::Path) -> Result<RunId, String> {
         .collect();
     let start = name.len().saturating_sub(protocol::run::MAX_RUN_ID_LEN);
     name[start..].parse()
+}
+
+/// A number above zero, for `--actors-per-core`.
+fn positive_fraction(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(k) if k > 0.0 && k.is_finite() => Ok(k),
+        _ => Err(format!(
+            "{text:?} is not a number above 0 (e.g. 0.5, 1 or 2)"
+        )),
+    }
 }
