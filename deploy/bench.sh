@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy|e2e|all]
+# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy|e2e|actors|all]
 #   buffer: in-process Alg. 2 / Alg. 3 (criterion), then the live service over iceoryx2 with
 #           2 publisher processes of 1000-step episodes and demo round trips (BENCH_EPISODES
 #           per publisher, default 500).
@@ -8,10 +8,12 @@
 #           forward pass (criterion); with JAX_ANCHOR=path/to/jax_step.py (a JAX version of
 #           the same step, run by JAX_PYTHON, default ~/.cache/jax-anchor/bin/python) its
 #           figures at the same shapes beside them, on 1 thread and on 2 shards.
-#   e2e:    a fixed-budget DTSIL run on Key-Door-Treasure without the early stop
-#           (E2E_STEPS env steps, default 200000; more arguments go to dtsil-run, e.g.
-#           `deploy/bench.sh e2e --sync`): env steps/s, the CPU each process used, policy
-#           lag, update time.
+#   e2e:    a fixed-budget DTSIL run without the early stop (E2E_CONFIG, default
+#           configs/key_door_treasure.toml; E2E_STEPS env steps, default 200000; more
+#           arguments go to dtsil-run, e.g. `deploy/bench.sh e2e --sync`): env steps/s acted
+#           and trained on, the CPU each process used, policy lag, update time.
+#   actors: e2e with --actors-per-core 0.5, 1, 2 and 4, on Key-Door-Treasure and Toy
+#           Montezuma, as one table.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what="${1:-all}"
@@ -50,27 +52,60 @@ bench_e2e() {
     local out run supervisor
     out="$(mktemp -d)"
     run="e2e-$$"
-    target/release/dtsil-run --config configs/key_door_treasure.toml --run "$run" \
+    target/release/dtsil-run --config "${E2E_CONFIG:-configs/key_door_treasure.toml}" --run "$run" \
         --run-dir "$out/run" --steps "${E2E_STEPS:-200000}" --set run.stop_avg_return=1e9 "$@" \
         >"$out/dtsil-run.out" 2>"$out/dtsil-run.err" &
     supervisor=$!
     python3 deploy/run_cpu.py "$run" "$supervisor" "$out/cpu.json"
     wait "$supervisor" || { echo "error: the run failed (see $out/dtsil-run.err)" >&2; return 1; }
-    python3 - "$out" <<'EOF'
+    python3 - "$out" "${E2E_RESULTS:-}" "$*" <<'EOF'
 import json, statistics, sys
-out = sys.argv[1]
+out, results, args = sys.argv[1:4]
 summary = json.load(open(f"{out}/run/summary.json"))
 cpu = json.load(open(f"{out}/cpu.json"))
 lines = [json.loads(l) for l in open(f"{out}/run/metrics.jsonl")]
 wall = summary["wall_s"]
 steps = summary["env_steps"] - summary["env_steps_at_start"]
-print(f"env steps: {steps} in {wall:.1f} s: {steps / wall:.0f} env steps/s "
-      f"({summary['updates']} updates, {summary['actors']} actors, sync {summary['sync']})")
+trained = sum(l["steps_trained"] for l in lines)
+lag = statistics.mean(l["policy_lag"] for l in lines)
+update = statistics.median(l["update_s"] for l in lines)
+actors = sum(s for name, s in cpu.items() if name.startswith("actor"))
+print(f"{summary['env']}: {steps} env steps in {wall:.1f} s: {steps / wall:.0f} env steps/s acted, "
+      f"{trained / wall:.0f} trained on ({summary['updates']} updates, {summary['actors']} actors, "
+      f"sync {summary['sync']})")
 print("CPU per process, % of one core over the run: " + ", ".join(
     f"{name} {100 * s / wall:.0f}" for name, s in sorted(cpu.items())))
-print(f"policy lag: mean {statistics.mean(l['policy_lag'] for l in lines):.2f} updates; "
-      f"update: median {statistics.median(l['update_s'] for l in lines):.3f} s")
+print(f"policy lag: mean {lag:.2f} updates; update: median {update:.3f} s")
 print(f"run folder: {out}/run")
+if results:
+    with open(results, "a") as f:
+        f.write(json.dumps({"env": summary["env"], "args": args, "actors": summary["actors"],
+            "acted": steps / wall, "trained": trained / wall,
+            "cpu": {"learner": cpu.get("learner", 0) / wall, "buffer": cpu.get("buffer", 0) / wall,
+                    "actors": actors / wall},
+            "lag": lag, "update_s": update}) + "\n")
+EOF
+}
+
+bench_actors() {
+    local results
+    results="$(mktemp)"
+    for config in configs/key_door_treasure.toml configs/toy_montezuma.toml; do
+        for k in 0.5 1 2 4; do
+            E2E_CONFIG="$config" E2E_RESULTS="$results" bench_e2e --actors-per-core "$k"
+        done
+    done
+    python3 - "$results" <<'EOF'
+import json, sys
+rows = [json.loads(l) for l in open(sys.argv[1])]
+print("| env | actors per core | actors | env steps/s acted | trained on | CPU learner | CPU buffer | CPU actors (all) | policy lag | update s |")
+print("|---|---|---|---|---|---|---|---|---|---|")
+for r in rows:
+    k = r["args"].split()[-1]
+    c = r["cpu"]
+    print(f"| {r['env']} | {k} | {r['actors']} | {r['acted']:.0f} | {r['trained']:.0f} | "
+          f"{100 * c['learner']:.0f} % | {100 * c['buffer']:.0f} % | {100 * c['actors']:.0f} % | "
+          f"{r['lag']:.2f} | {r['update_s']:.3f} |")
 EOF
 }
 
@@ -79,6 +114,7 @@ case "$what" in
     envs) bench_envs ;;
     policy) bench_policy ;;
     e2e) shift; bench_e2e "$@" ;;
-    all) bench_buffer; bench_envs; bench_policy; bench_e2e ;;
-    *) echo "usage: deploy/bench.sh [buffer|envs|policy|e2e|all]" >&2; exit 2 ;;
+    actors) bench_actors ;;
+    all) bench_buffer; bench_envs; bench_policy; bench_e2e; bench_actors ;;
+    *) echo "usage: deploy/bench.sh [buffer|envs|policy|e2e|actors|all]" >&2; exit 2 ;;
 esac
