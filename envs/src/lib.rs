@@ -118,7 +118,7 @@ impl fmt::Display for EnvError {
             ),
             EnvError::ReadMap { path, error } => write!(
                 f,
-                "cannot read map file {}: {error}; give an existing map file (env.map in the config, or --map)",
+                "cannot read map file {}: {error}; set env.map to an existing map file (in the config, --set env.map=FILE, or --map)",
                 path.display()
             ),
             EnvError::Map(e) => e.fmt(f),

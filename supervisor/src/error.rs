@@ -18,15 +18,6 @@ pub enum SupervisorError {
     /// The effective config, written for the members, does not read back as itself.
     #[error("the effective config does not read back as written: {0}")]
     ConfigRoundTrip(String),
-    /// The map file the config names cannot be opened.
-    #[error(
-        "cannot read map file {} (env.map): {source}; set env.map to an existing map file, e.g. --set env.map=FILE",
-        path.display()
-    )]
-    MapUnreadable {
-        path: PathBuf,
-        source: std::io::Error,
-    },
     /// The env cannot be made from the config (unknown name, malformed map).
     #[error("the config's env cannot be made: {0}")]
     Env(#[source] envs::EnvError),

@@ -57,13 +57,6 @@ fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
 /// Makes the env as every actor and the learner will, which reads and parses its map.
 fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
     let env = &config.env;
-    if let Some(map) = &env.map {
-        // Read here too so the error can name the config key to fix.
-        std::fs::read(map).map_err(|source| SupervisorError::MapUnreadable {
-            path: map.clone(),
-            source,
-        })?;
-    }
     envs::make_env(&env.name, env.map.as_deref(), env.warmup).map_err(SupervisorError::Env)?;
     Ok(())
 }
