@@ -90,7 +90,7 @@ fn watch(
     let endpoint = Endpoint::join(&plan.run, "supervisor")?;
     let mut client = endpoint.buffer_client(false)?;
     let mut display = Display::new();
-    let mut progress = Progress::default();
+    let mut progress = Progress::new(plan.config.run.stop_avg_return);
     let started = Instant::now();
     loop {
         if !endpoint.sleep_while_running(Duration::from_millis(1000)) {
@@ -105,18 +105,16 @@ fn watch(
         else {
             continue;
         };
-        let target = plan.config.run.stop_avg_return.is_some_and(|t| {
-            stats.imitation_probability > 0.0 && stats.avg_return_last40.is_some_and(|a| a >= t)
-        });
-        let end = if stats.steps >= plan.config.run.steps {
+        let budget_spent = stats.steps >= plan.config.run.steps;
+        progress.observe(stats, started.elapsed().as_secs_f64());
+        progress.read_metrics(metrics);
+        let end = if budget_spent {
             Some(End::Budget)
-        } else if target {
+        } else if progress.target.is_some() {
             Some(End::Target)
         } else {
             None
         };
-        progress.observe(stats, started.elapsed().as_secs_f64());
-        progress.read_metrics(metrics);
         display.show(&progress.line(plan.config.run.algo.imitates()));
         if let Some(end) = end {
             display.finish();

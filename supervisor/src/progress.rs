@@ -2,7 +2,7 @@
 //! learner's metrics it tails — and the one-line progress display made of them.
 
 use protocol::Stats;
-use protocol::metrics::MetricsTail;
+use protocol::metrics::{Metrics, MetricsTail};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
@@ -32,9 +32,23 @@ pub(crate) struct Progress {
     pub(crate) restarts: u64,
     /// The last metrics error warned about, so a line that stays unreadable warns once.
     pub(crate) metrics_error: Option<String>,
+    /// `run.stop_avg_return`, the target the metrics are checked against.
+    pub(crate) stop_avg_return: Option<f64>,
+    /// The first metrics line at the target: (updates, env steps). Taken from the learner's
+    /// line of each update rather than from a poll, so a sync run stops at the same update
+    /// whenever the poll happens to land.
+    pub(crate) target: Option<(u64, u64)>,
 }
 
 impl Progress {
+    /// Nothing seen yet; the run ends at the first update whose metrics reach `stop_avg_return`.
+    pub(crate) fn new(stop_avg_return: Option<f64>) -> Self {
+        Self {
+            stop_avg_return,
+            ..Self::default()
+        }
+    }
+
     /// Takes one poll of the buffer's statistics, `wall_s` seconds into this start.
     pub(crate) fn observe(&mut self, stats: Stats, wall_s: f64) {
         self.wall_s = wall_s;
@@ -65,12 +79,24 @@ impl Progress {
         };
         for m in lines {
             self.updates = m.updates;
+            if self.target.is_none() && self.at_target(&m) {
+                self.target = Some((m.updates, m.env_steps));
+            }
             if let Some(best) = m.best_return
                 && self.metrics_best.is_none_or(|(b, _)| best > b)
             {
                 self.metrics_best = Some((best, m.env_steps));
             }
         }
+    }
+
+    /// Whether the imitation policy's average return of the last 40 episodes reached
+    /// `run.stop_avg_return` in this line (only once imitation is on: exploration's episodes
+    /// follow other demonstrations).
+    fn at_target(&self, m: &Metrics) -> bool {
+        self.stop_avg_return.is_some_and(|t| {
+            m.imitation_probability > 0.0 && m.avg_return_last40.is_some_and(|a| a >= t)
+        })
     }
 
     /// Env steps per second of this start.
@@ -139,7 +165,7 @@ impl Display {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use protocol::metrics::{Metrics, MetricsLog};
+    use protocol::metrics::MetricsLog;
 
     #[test]
     fn updates_and_the_first_moment_of_each_best_come_from_the_metrics() {
@@ -163,6 +189,36 @@ mod tests {
         log.write(&line(4, 4_000, Some(5.0))).unwrap();
         p.read_metrics(&mut tail);
         assert_eq!((p.updates, p.metrics_best), (4, Some((5.0, 4_000))));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_target_is_the_first_imitating_update_at_the_average() {
+        let dir = std::env::temp_dir().join(format!("dtsil-target-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.jsonl");
+        let mut log = MetricsLog::open(&path).unwrap();
+        let line = |updates, avg, imitation_probability| Metrics {
+            updates,
+            env_steps: updates * 1_000,
+            avg_return_last40: Some(avg),
+            imitation_probability,
+            ..Metrics::default()
+        };
+        // Exploring at the average does not count; imitating below it neither.
+        log.write(&line(1, 8.0, 0.0)).unwrap();
+        log.write(&line(2, 7.0, 1.0)).unwrap();
+        let mut tail = MetricsTail::new(&path);
+        let mut p = Progress::new(Some(7.5));
+        p.read_metrics(&mut tail);
+        assert_eq!(p.target, None);
+        log.write(&line(3, 7.5, 1.0)).unwrap();
+        log.write(&line(4, 7.9, 1.0)).unwrap();
+        p.read_metrics(&mut tail);
+        assert_eq!(p.target, Some((3, 3_000)));
+        let mut without = Progress::new(None);
+        without.read_metrics(&mut MetricsTail::new(&path));
+        assert_eq!(without.target, None);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

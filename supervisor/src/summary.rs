@@ -46,9 +46,14 @@ pub struct Summary {
     pub seed: u64,
     /// Env steps at which the run first had its final best return.
     pub steps_to_best: Option<u64>,
+    /// Env steps of the first update whose metrics reached `run.stop_avg_return` (the run
+    /// stops within a poll of it); none when it was not reached.
+    pub steps_to_target: Option<u64>,
     pub sync: bool,
     /// The learner's updates.
     pub updates: u64,
+    /// The first update at `run.stop_avg_return`.
+    pub updates_to_target: Option<u64>,
     /// Seconds of this start.
     pub wall_s: f64,
     /// Seconds into this start at which it first had its final best return; none when an
@@ -88,8 +93,10 @@ impl Summary {
                 .collect(),
             seed: plan.config.run.seed,
             steps_to_best,
+            steps_to_target: p.target.map(|(_, steps)| steps),
             sync: plan.config.run.sync,
             updates: p.updates,
+            updates_to_target: p.target.map(|(updates, _)| updates),
             wall_s: p.wall_s,
             wall_s_to_best,
         }
@@ -194,8 +201,10 @@ mod tests {
             restarts: BTreeMap::from([("learner".to_owned(), 1)]),
             seed: 0,
             steps_to_best: Some(2_000),
+            steps_to_target: None,
             sync: false,
             updates: 3,
+            updates_to_target: None,
             wall_s: 2.0,
             wall_s_to_best: None,
         };
@@ -225,8 +234,10 @@ mod tests {
                 "restarts",
                 "seed",
                 "steps_to_best",
+                "steps_to_target",
                 "sync",
                 "updates",
+                "updates_to_target",
                 "wall_s",
                 "wall_s_to_best",
             ]
