@@ -1,12 +1,13 @@
-//! A GRU cell built from matrix products, so a sequence can be reset to zero at any step.
+//! A GRU whose state can be reset to zero at any step of a sequence.
 //!
 //! burn's own GRU runs a whole sequence from one initial state; the agent GRU must restart at
 //! every episode start and demo-chunk switch in the middle of a training sequence, exactly as
-//! the actors did when they acted.
+//! the actors did when they acted. The input side is one matrix product over all steps; the
+//! recurrence is [`crate::gru_kernel`]'s hand-written operation.
 
 use burn::tensor::Tensor;
 
-use crate::act::{sigmoid, tanh};
+use crate::gru_kernel::{Resets, gru_sequence};
 
 /// Weights of one GRU. The three gates (r, z, n, in that order) are packed side by side so a
 /// step costs one matrix product per input.
@@ -30,17 +31,12 @@ impl Gru {
         x.matmul(self.wx.clone()) + self.bx.clone()
     }
 
-    /// One step from precomputed input gates `gx` `[k, 3·hidden]` and state `h` `[k, hidden]`:
+    /// The states after each of T steps of B sequences, `[T·B, hidden]` time-major (row
+    /// t·B + b), from the input gates `gx` `[T·B, 3·hidden]` and initial states `h0`
+    /// `[B, hidden]`, each state multiplied by its factor in `keep` before step t:
     /// r = σ(x_r + h_r), z = σ(x_z + h_z), n = tanh(x_n + r ⊙ h_n), h' = (1 − z) ⊙ n + z ⊙ h.
-    pub fn cell(&self, gx: Tensor<2>, h: Tensor<2>) -> Tensor<2> {
-        let hidden = h.dims()[1];
-        let gh = h.clone().matmul(self.wh.clone()) + self.bh.clone();
-        let r = sigmoid(gx.clone().narrow(1, 0, hidden) + gh.clone().narrow(1, 0, hidden));
-        let z =
-            sigmoid(gx.clone().narrow(1, hidden, hidden) + gh.clone().narrow(1, hidden, hidden));
-        let n = tanh(gx.narrow(1, 2 * hidden, hidden) + r * gh.narrow(1, 2 * hidden, hidden));
-        // (1 − z) ⊙ n + z ⊙ h, with one multiplication fewer.
-        n.clone() + z * (h - n)
+    pub fn sequence(&self, gx: Tensor<2>, h0: Tensor<2>, keep: &Resets) -> Tensor<2> {
+        gru_sequence(gx, h0, self.wh.clone(), self.bh.clone(), keep.clone())
     }
 }
 
@@ -53,9 +49,9 @@ mod tests {
         Tensor::from_data(TensorData::new(v, [r, c]), &crate::backend::device())
     }
 
-    /// The cell against the GRU equations written out in scalars.
+    /// One step against the GRU equations written out in scalars.
     #[test]
-    fn cell_matches_scalar_equations() {
+    fn step_matches_scalar_equations() {
         let (i, h) = (2usize, 3usize);
         let val = |s: usize| ((s * 7919 % 101) as f32 / 101.0) - 0.5;
         let wx: Vec<f32> = (0..i * 3 * h).map(val).collect();
@@ -71,7 +67,11 @@ mod tests {
             bh: t2(bh.clone(), 1, 3 * h),
         };
         let out: Vec<f32> = gru
-            .cell(gru.input_gates(t2(x.to_vec(), 1, i)), t2(h0.to_vec(), 1, h))
+            .sequence(
+                gru.input_gates(t2(x.to_vec(), 1, i)),
+                t2(h0.to_vec(), 1, h),
+                &Resets::none(1),
+            )
             .into_data()
             .try_into_vec::<f32>()
             .unwrap();

@@ -94,17 +94,15 @@ impl Inference {
             n * l * f,
             "encode_demo: chunk_features must be n × demo_len × feature_dim"
         );
-        // The GRU walks positions: one [n, F] input per position.
-        let xs = (0..l)
-            .map(|i| {
-                let mut rows = Vec::with_capacity(n * f);
-                for j in 0..n {
-                    rows.extend_from_slice(&chunk_features[(j * l + i) * f..(j * l + i + 1) * f]);
-                }
-                Tensor::<2>::from_data(TensorData::new(rows, [n, f]), &self.device)
-            })
-            .collect();
-        let enc = self.net.encode_demo(xs);
+        // Position-major (row i·n + j), as the GRU walks positions.
+        let mut rows = Vec::with_capacity(n * l * f);
+        for i in 0..l {
+            for j in 0..n {
+                rows.extend_from_slice(&chunk_features[(j * l + i) * f..(j * l + i + 1) * f]);
+            }
+        }
+        let x = Tensor::<2>::from_data(TensorData::new(rows, [l * n, f]), &self.device);
+        let enc = self.net.encode_demo(x, l);
         network::to_vec(Tensor::cat(vec![enc.values, enc.keys], 1))
     }
 

@@ -22,6 +22,10 @@ mod categorical;
 mod config;
 mod error;
 mod gru;
+// burn marks ndarray deprecated; it stays selectable for comparison, and the backend extension
+// names it in code generated where an item-level `allow` does not reach.
+#[cfg_attr(feature = "ndarray", allow(deprecated))]
+mod gru_kernel;
 mod inference;
 mod loss;
 mod network;

@@ -5,7 +5,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData, activation::relu};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{PolicyConfig, attention::bahdanau, gru::Gru};
+use crate::{PolicyConfig, attention::bahdanau, gru::Gru, gru_kernel::Resets};
 
 /// Scale of the policy logits' initial weights: near-uniform initial action distribution,
 /// as in OpenAI baselines' policy head.
@@ -236,32 +236,22 @@ impl Net {
         relu(self.embed.forward(x))
     }
 
-    /// Runs the demo GRU over chunks given position by position: `xs[i]` `[n, F]` holds
-    /// position i of each of the n chunks; padding rows are zero vectors, encoded like any
-    /// other input.
-    ///
-    /// Inputs come as one tensor per position rather than slices of one tensor: the backward
-    /// pass of a slice writes a gradient the size of the whole tensor, once per position.
-    pub fn encode_demo(&self, xs: Vec<Tensor<2>>) -> DemoEncoding {
-        let n = xs[0].dims()[0];
-        let len = xs.len();
+    /// Runs the demo GRU over n chunks of `len` positions given position-major: row i·n + j
+    /// of `x` `[len·n, F]` holds position i of chunk j; padding rows are zero vectors, encoded
+    /// like any other input.
+    pub fn encode_demo(&self, x: Tensor<2>, len: usize) -> DemoEncoding {
+        let n = x.dims()[0] / len;
         let hidden = self.demo_gru.wh.dims()[0];
-        let mut h = Tensor::<2>::zeros([n, hidden], &xs[0].device());
-        let mut states = Vec::with_capacity(len);
-        for x in xs {
-            h = self
-                .demo_gru
-                .cell(self.demo_gru.input_gates(self.embed(x)), h);
-            states.push(h.clone());
-        }
+        let gx = self.demo_gru.input_gates(self.embed(x));
+        let h0 = Tensor::<2>::zeros([n, hidden], &gx.device());
+        let states = self.demo_gru.sequence(gx, h0, &Resets::none(len));
+        let keys = states.clone().matmul(self.att_keys.clone());
         // [n, L, H]: chunk-major, as attention wants it.
-        let values: Tensor<3> = Tensor::stack(states, 1);
-        let keys = values
-            .clone()
-            .reshape([n * len, hidden])
-            .matmul(self.att_keys.clone())
-            .reshape([n, len, hidden]);
-        DemoEncoding { values, keys }
+        let chunk_major = |t: Tensor<2>| t.reshape([len, n, hidden]).swap_dims(0, 1);
+        DemoEncoding {
+            values: chunk_major(states),
+            keys: chunk_major(keys),
+        }
     }
 
     /// Appendix E's output from agent states `h` `[n, H]` and the demo chunk in force for each
@@ -281,33 +271,22 @@ impl Net {
     /// then the head reads the new state. Returns (`[k, A + 1]`, new state).
     pub fn step(&self, demo: &DemoEncoding, h: Tensor<2>, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
         let gx = self.agent_gru.input_gates(self.embed(x));
-        let h = self.agent_gru.cell(gx, h);
+        let h = self.agent_gru.sequence(gx, h, &Resets::none(1));
         (self.head(demo, h.clone()), h)
     }
 
-    /// The learner's view of `t` steps of `b` sequences: `xs[t]` `[b, F]` holds the features
-    /// of step t, `keep[t]` is `None` when no sequence resets before step t, else a `[b, 1]`
-    /// factor that is 0 for the sequences whose state is zeroed there; `demo` is the chunk in
-    /// force at every row t·b + j. Returns `[t·b, A + 1]`, time-major.
+    /// The learner's view of `t` steps of `b` sequences: `x` `[t·b, F]` holds the features
+    /// time-major (row t·b + j), `keep` the state resets before each step; `demo` is the chunk
+    /// in force at every row. Returns `[t·b, A + 1]`, time-major.
     pub fn sequence(
         &self,
         demo: &DemoEncoding,
         h0: Tensor<2>,
-        xs: &[Tensor<2>],
-        keep: &[Option<Tensor<2>>],
+        x: Tensor<2>,
+        keep: &Resets,
     ) -> Tensor<2> {
-        let mut h = h0;
-        let mut states = Vec::with_capacity(keep.len());
-        for (x, keep) in xs.iter().zip(keep) {
-            if let Some(keep) = keep {
-                h = h * keep.clone();
-            }
-            h = self
-                .agent_gru
-                .cell(self.agent_gru.input_gates(self.embed(x.clone())), h);
-            states.push(h.clone());
-        }
-        self.head(demo, Tensor::cat(states, 0))
+        let gx = self.agent_gru.input_gates(self.embed(x));
+        self.head(demo, self.agent_gru.sequence(gx, h0, keep))
     }
 }
 

@@ -2,16 +2,17 @@
 //! and the per-step targets laid out time-major.
 
 use super::*;
+use crate::gru_kernel::Resets;
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
 /// encoded once.
 pub(super) struct Prepared {
     pub(super) b: usize,
     pub(super) t: usize,
-    /// Features per step, `[B, F]` each.
-    pub(super) xs: Vec<Tensor<2>>,
+    /// Features of every step, `[T·B, F]`.
+    pub(super) features: Tensor<2>,
     h0: Tensor<2>,
-    pub(super) keep: Vec<Option<Tensor<2>>>,
+    pub(super) keep: Resets,
     pub(super) demo: DemoEncoding,
     /// `[n, 1]`; padding rows hold action 0.
     pub(super) actions: Tensor<2, Int>,
@@ -86,17 +87,12 @@ pub(super) fn prepare(
             index.push(id);
         }
     }
-    let demo_xs = (0..l)
-        .map(|i| {
-            let rows: Vec<f32> = chunks
-                .iter()
-                .flat_map(|c| &c[i * f..(i + 1) * f])
-                .copied()
-                .collect();
-            tensor2(rows, [chunks.len(), f], device)
-        })
+    // Position-major, as the demo GRU walks them.
+    let demo_x: Vec<f32> = (0..l)
+        .flat_map(|i| chunks.iter().flat_map(move |c| &c[i * f..(i + 1) * f]))
+        .copied()
         .collect();
-    let encoded = net.encode_demo(demo_xs);
+    let encoded = net.encode_demo(tensor2(demo_x, [l * chunks.len(), f], device), l);
     let index = Tensor::<1, Int>::from_data(TensorData::new(index, [b * t]), device);
     let demo = encoded.select(index);
 
@@ -111,11 +107,10 @@ pub(super) fn prepare(
                     }
                 })
                 .collect();
-            factors
-                .contains(&0.0)
-                .then(|| tensor2(factors, [b, 1], device))
+            factors.contains(&0.0).then_some(factors)
         })
         .collect();
+    let keep = Resets::new(keep);
 
     let mask_host = time_major(&batch.mask, b, t, 1);
     let actions_host: Vec<u32> = time_major(&batch.actions, b, t, 1)
@@ -128,10 +123,7 @@ pub(super) fn prepare(
     Prepared {
         b,
         t,
-        xs: time_major(&batch.features, b, t, f)
-            .chunks_exact(b * f)
-            .map(|rows| tensor2(rows.to_vec(), [b, f], device))
-            .collect(),
+        features: tensor2(time_major(&batch.features, b, t, f), [t * b, f], device),
         h0: tensor2(batch.h0.clone(), [b, c.hidden], device),
         keep,
         demo,
@@ -144,7 +136,7 @@ pub(super) fn prepare(
 }
 
 pub(super) fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
-    let raw = net.sequence(&p.demo, p.h0.clone(), &p.xs, &p.keep);
+    let raw = net.sequence(&p.demo, p.h0.clone(), p.features.clone(), &p.keep);
     let (n, a) = (p.b * p.t, c.n_actions());
     let log_probs = log_softmax(raw.clone().narrow(1, 0, a), 1);
     let values = raw.clone().narrow(1, a, 1).reshape([n]);
