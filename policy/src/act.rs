@@ -1,7 +1,7 @@
-//! Activations written from `exp`, which flex vectorises; its own `tanh` is several times
-//! slower (docs/design.md §16), and these forms keep attention's cost in the matrix products.
-//! The GRU computes its own on the host ([`crate::gru_kernel`]); `sigmoid` stays as the
-//! composed form the tests check that kernel against.
+//! Activations composed from burn's `exp`, which flex vectorises (its own `tanh` is several
+//! times slower, docs/design.md §16). The kernels compute theirs on the host
+//! ([`crate::host`]); these stay as the composed forms the tests check the GRU
+//! ([`crate::gru_kernel`]) and attention ([`crate::attention_kernel`]) against.
 
 use burn::tensor::Tensor;
 
@@ -14,7 +14,6 @@ pub(crate) fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 
 /// sigmoid(x) = 1 / (1 + exp(−x)), clamped so that neither `exp` nor its gradient overflows;
 /// at |x| = 30 the result is 0 or 1 to f32 precision.
-#[cfg(test)]
 pub(crate) fn sigmoid<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     x.clamp(-30.0, 30.0).neg().exp().add_scalar(1.0).recip()
 }

@@ -15,6 +15,8 @@
 
 use std::sync::Arc;
 
+#[cfg(feature = "flex")]
+use burn::backend::Flex;
 #[cfg(feature = "ndarray")]
 use burn::backend::NdArray;
 use burn::backend::{
@@ -28,9 +30,9 @@ use burn::backend::{
     backend_extension,
     tensor::FloatTensor,
 };
-#[cfg(feature = "flex")]
-use burn::backend::{Flex, flex::FlexTensor};
-use burn::tensor::{Tensor, TensorData, try_read_sync};
+use burn::tensor::{Tensor, TensorData};
+
+use crate::host::{Host, HostRead, exp, tanh};
 
 /// Per-step state resets of `b` sequences over `t` steps: before step t every state is
 /// multiplied by its sequence's factor (0 to reset, 1 to keep), or left alone when the step has
@@ -149,52 +151,6 @@ pub(crate) fn gru_sequence(
     ))
 }
 
-/// A backend tensor's f32 values on the host.
-#[derive(Debug)]
-enum Host {
-    Copied(TensorData),
-    /// A contiguous flex tensor, read in place: the weights are shared with the network, so
-    /// reading them out would copy them, and that copy was a sizeable part of an actor's step.
-    #[cfg(feature = "flex")]
-    Flex(FlexTensor),
-}
-
-impl Host {
-    fn f32s(&self) -> &[f32] {
-        match self {
-            Host::Copied(data) => data.as_slice::<f32>().expect("GRU tensors are f32"),
-            #[cfg(feature = "flex")]
-            Host::Flex(t) => t.as_slice::<f32>().expect("a contiguous f32 tensor"),
-        }
-    }
-}
-
-/// How a backend's tensors reach the kernel (the backends here are CPU ones: reads are
-/// immediate).
-trait HostRead: Backend {
-    fn host(t: FloatTensor<Self>) -> Host {
-        Host::Copied(
-            try_read_sync(Self::float_into_data(t))
-                .expect("CPU backends read synchronously")
-                .expect("a readable tensor"),
-        )
-    }
-}
-
-#[cfg(feature = "flex")]
-impl HostRead for Flex {
-    fn host(t: FloatTensor<Self>) -> Host {
-        if t.as_slice::<f32>().is_some() {
-            Host::Flex(t)
-        } else {
-            Host::Copied(t.into_data())
-        }
-    }
-}
-
-#[cfg(feature = "ndarray")]
-impl HostRead for NdArray {}
-
 /// Runs the recurrence on the host and returns the states as a tensor of `B` along with what
 /// the backward pass needs.
 fn forward<B: HostRead>(
@@ -265,38 +221,10 @@ struct InputGrads {
     bh: Option<Vec<f32>>,
 }
 
-/// e^x without a libm call (nor `mul_add`, itself a libm call without FMA), so that the loops
-/// over it vectorise: libm's `expf` and `tanhf` took most of the kernel's time. x = k·ln 2 + f
-/// with |f| ≤ ln 2 / 2 (ln 2 split in two so that k·ln 2 is exact), e^f = 1 + f + f²·P(f) with
-/// Cephes' degree-5 P (relative error about 1e-7), and k added to the exponent bits. x is
-/// clamped to [−86, 88], where e^x and the scaled polynomial stay normal f32 numbers.
-#[inline(always)]
-fn exp(x: f32) -> f32 {
-    // 1.5·2²³: adding it leaves round(x·log₂e) in the low mantissa bits.
-    const ROUND: f32 = 12_582_912.0;
-    let x = x.clamp(-86.0, 88.0);
-    let shifted = x * std::f32::consts::LOG2_E + ROUND;
-    let k = shifted - ROUND;
-    let f = (x - k * 0.693_359_4) + k * 2.121_944_4e-4;
-    let p = ((((1.987_569_1e-4 * f + 1.398_199_9e-3) * f + 8.333_452e-3) * f + 4.166_579_6e-2) * f
-        + 0.166_666_65)
-        * f
-        + 0.5;
-    let e = p * (f * f) + f + 1.0;
-    let k_bits = (shifted.to_bits() as i32 - ROUND.to_bits() as i32) << 23;
-    f32::from_bits((e.to_bits() as i32 + k_bits) as u32)
-}
-
 /// σ(x) = 1 / (1 + e^−x).
 #[inline(always)]
 fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + exp(-x))
-}
-
-/// tanh(x) = 1 − 2 / (e^2x + 1), with x clamped to ±15 where tanh is ±1 in f32.
-#[inline(always)]
-fn tanh(x: f32) -> f32 {
-    1.0 - 2.0 / (exp(2.0 * x.clamp(-15.0, 15.0)) + 1.0)
 }
 
 /// The r, z and n thirds of a `[3H]` gate row.
@@ -731,27 +659,17 @@ mod tests {
     }
 
     #[test]
-    fn host_activations_match_std() {
+    fn host_sigmoid_matches_std() {
         for i in -20_000..=20_000 {
             let x = i as f32 * 0.005;
-            if (-86.0..=88.0).contains(&x) {
-                let e = x.exp();
-                assert!(
-                    (exp(x) - e).abs() <= 3e-7 * e,
-                    "exp({x}) = {} vs {e}",
-                    exp(x)
-                );
-            }
             let s = 1.0 / (1.0 + (-x).exp());
             assert!(
                 (sigmoid(x) - s).abs() < 1e-6,
                 "sigmoid({x}) = {}",
                 sigmoid(x)
             );
-            assert!((tanh(x) - x.tanh()).abs() < 1e-6, "tanh({x}) = {}", tanh(x));
         }
         assert!(sigmoid(-1e30) < 1e-38 && sigmoid(1e30) == 1.0);
-        assert_eq!((tanh(-1e30), tanh(1e30)), (-1.0, 1.0));
     }
 
     fn values(t: Tensor<2>) -> Vec<f32> {

@@ -103,7 +103,11 @@ impl Inference {
         }
         let x = Tensor::<2>::from_data(TensorData::new(rows, [l * n, f]), &self.device);
         let enc = self.net.encode_demo(x, l);
-        network::to_vec(Tensor::cat(vec![enc.values, enc.keys], 1))
+        let chunk_major = |t: Tensor<3>| t.swap_dims(0, 1);
+        network::to_vec(Tensor::cat(
+            vec![chunk_major(enc.values), chunk_major(enc.keys)],
+            1,
+        ))
     }
 
     /// One agent step for `k` envs. `demo` is k demo encodings from
@@ -134,16 +138,18 @@ impl Inference {
             k * c.feature_dim,
             "step: x must be k × feature_dim"
         );
-        // Separate contiguous tensors: broadcasting over strided views is slower.
+        // Env j's chunk as chunk j of a position-major encoding (position i at i·k + j).
         let half = l * hid;
         let (mut values, mut keys) = (Vec::with_capacity(k * half), Vec::with_capacity(k * half));
-        for enc in demo.chunks_exact(2 * half) {
-            values.extend_from_slice(&enc[..half]);
-            keys.extend_from_slice(&enc[half..]);
+        for i in 0..l {
+            for enc in demo.chunks_exact(2 * half) {
+                values.extend_from_slice(&enc[i * hid..(i + 1) * hid]);
+                keys.extend_from_slice(&enc[half + i * hid..half + (i + 1) * hid]);
+            }
         }
         let enc = DemoEncoding {
-            values: Tensor::<3>::from_data(TensorData::new(values, [k, l, hid]), &self.device),
-            keys: Tensor::<3>::from_data(TensorData::new(keys, [k, l, hid]), &self.device),
+            values: Tensor::<3>::from_data(TensorData::new(values, [l, k, hid]), &self.device),
+            keys: Tensor::<3>::from_data(TensorData::new(keys, [l, k, hid]), &self.device),
         };
         let h = Tensor::<2>::from_data(TensorData::new(h.to_vec(), [k, hid]), &self.device);
         let x = Tensor::<2>::from_data(

@@ -13,6 +13,7 @@
 
 #![warn(missing_docs)]
 
+#[cfg(test)]
 mod act;
 mod adam;
 mod attention;
@@ -25,7 +26,11 @@ mod gru;
 // burn marks ndarray deprecated; it stays selectable for comparison, and the backend extension
 // names it in code generated where an item-level `allow` does not reach.
 #[cfg_attr(feature = "ndarray", allow(deprecated))]
+mod attention_kernel;
+#[cfg_attr(feature = "ndarray", allow(deprecated))]
 mod gru_kernel;
+#[cfg_attr(feature = "ndarray", allow(deprecated))]
+mod host;
 mod inference;
 mod loss;
 mod network;

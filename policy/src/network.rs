@@ -1,11 +1,13 @@
 //! Appendix E's network as plain tensors: parameters, their initialisation, and the forward
 //! pass shared by the actors' inference and the learner's training.
 
-use burn::tensor::{Device, Int, Tensor, TensorData, activation::relu};
+use burn::tensor::{Device, Tensor, TensorData, activation::relu};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{PolicyConfig, attention::bahdanau, gru::Gru, gru_kernel::Resets};
+use crate::{
+    PolicyConfig, attention::bahdanau, attention_kernel::ChunkIndex, gru::Gru, gru_kernel::Resets,
+};
 
 /// Scale of the policy logits' initial weights: near-uniform initial action distribution,
 /// as in OpenAI baselines' policy head.
@@ -119,34 +121,16 @@ pub(crate) fn init_values(c: &PolicyConfig, seed: u64) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// Per-position encoding of demo chunks: the demo GRU states and their attention keys.
+/// Per-position encoding of n demo chunks, one per distinct chunk: the demo GRU states and
+/// their attention keys, position-major (position i of chunk j at i·n + j) as the demo GRU
+/// produces them. Rows name the chunk they read with a [`ChunkIndex`]; attention reads it in
+/// place, so no per-row copy is made.
 #[derive(Clone, Debug)]
 pub(crate) struct DemoEncoding {
-    /// h^g_i, `[n, L, H]`.
+    /// h^g_i, `[L, n, H]`.
     pub values: Tensor<3>,
-    /// W1·h^g_i, `[n, L, H]`.
+    /// W1·h^g_i, `[L, n, H]`.
     pub keys: Tensor<3>,
-}
-
-impl DemoEncoding {
-    /// The encodings of the chunks `index` `[m]` (rows may repeat), `[m, L, H]` each.
-    ///
-    /// Selects whole `[L·H]` rows of a 2-D view: flex's select and its backward (a scatter-add)
-    /// have a fast path for 2-D tensors and walk 3-D ones element by element.
-    pub fn select(&self, index: Tensor<1, Int>) -> DemoEncoding {
-        let [n, l, h] = self.values.dims();
-        let m = index.dims()[0];
-        let rows = |t: &Tensor<3>| {
-            t.clone()
-                .reshape([n, l * h])
-                .select(0, index.clone())
-                .reshape([m, l, h])
-        };
-        DemoEncoding {
-            values: rows(&self.values),
-            keys: rows(&self.keys),
-        }
-    }
 }
 
 impl Net {
@@ -246,21 +230,20 @@ impl Net {
         let h0 = Tensor::<2>::zeros([n, hidden], &gx.device());
         let states = self.demo_gru.sequence(gx, h0, &Resets::none(len));
         let keys = states.clone().matmul(self.att_keys.clone());
-        // [n, L, H]: chunk-major, as attention wants it.
-        let chunk_major = |t: Tensor<2>| t.reshape([len, n, hidden]).swap_dims(0, 1);
         DemoEncoding {
-            values: chunk_major(states),
-            keys: chunk_major(keys),
+            values: states.reshape([len, n, hidden]),
+            keys: keys.reshape([len, n, hidden]),
         }
     }
 
-    /// Appendix E's output from agent states `h` `[n, H]` and the demo chunk in force for each
-    /// row: `[n, A + 1]`, logits then value.
-    pub fn head(&self, demo: &DemoEncoding, h: Tensor<2>) -> Tensor<2> {
+    /// Appendix E's output from agent states `h` `[rows, H]`, row r reading chunk `chunks[r]`
+    /// of `demo`: `[rows, A + 1]`, logits then value.
+    pub fn head(&self, demo: &DemoEncoding, chunks: &ChunkIndex, h: Tensor<2>) -> Tensor<2> {
         let query = self.att_query.forward(h.clone());
         let (context, _) = bahdanau(
             demo.keys.clone(),
             demo.values.clone(),
+            chunks,
             query,
             self.att_v.clone(),
         );
@@ -268,25 +251,28 @@ impl Net {
     }
 
     /// One actor step: the agent GRU advances from `h` `[k, H]` on features `x` `[k, F]`,
-    /// then the head reads the new state. Returns (`[k, A + 1]`, new state).
+    /// then the head reads the new state, env j attending over chunk j of `demo`. Returns
+    /// (`[k, A + 1]`, new state).
     pub fn step(&self, demo: &DemoEncoding, h: Tensor<2>, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
         let gx = self.agent_gru.input_gates(self.embed(x));
         let h = self.agent_gru.sequence(gx, h, &Resets::none(1));
-        (self.head(demo, h.clone()), h)
+        let chunks = ChunkIndex::identity(h.dims()[0]);
+        (self.head(demo, &chunks, h.clone()), h)
     }
 
     /// The learner's view of `t` steps of `b` sequences: `x` `[t·b, F]` holds the features
-    /// time-major (row t·b + j), `keep` the state resets before each step; `demo` is the chunk
-    /// in force at every row. Returns `[t·b, A + 1]`, time-major.
+    /// time-major (row t·b + j), `keep` the state resets before each step; row r reads chunk
+    /// `chunks[r]` of `demo`. Returns `[t·b, A + 1]`, time-major.
     pub fn sequence(
         &self,
         demo: &DemoEncoding,
+        chunks: &ChunkIndex,
         h0: Tensor<2>,
         x: Tensor<2>,
         keep: &Resets,
     ) -> Tensor<2> {
         let gx = self.agent_gru.input_gates(self.embed(x));
-        self.head(demo, self.agent_gru.sequence(gx, h0, keep))
+        self.head(demo, chunks, self.agent_gru.sequence(gx, h0, keep))
     }
 }
 

@@ -2,7 +2,7 @@
 //! and the per-step targets laid out time-major.
 
 use super::*;
-use crate::gru_kernel::Resets;
+use crate::{attention_kernel::ChunkIndex, gru_kernel::Resets};
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
 /// encoded once.
@@ -13,7 +13,10 @@ pub(super) struct Prepared {
     pub(super) features: Tensor<2>,
     h0: Tensor<2>,
     pub(super) keep: Resets,
+    /// One encoding per distinct demo chunk.
     pub(super) demo: DemoEncoding,
+    /// The chunk in force at each row.
+    pub(super) chunks: ChunkIndex,
     /// `[n, 1]`; padding rows hold action 0.
     pub(super) actions: Tensor<2, Int>,
     /// Host copy of `actions`, time-major.
@@ -72,7 +75,7 @@ pub(super) fn prepare(
     let chunk = l * f;
 
     // Most steps of a sequence share a chunk, so the demo GRU runs once per distinct chunk.
-    let mut unique: HashMap<Vec<u32>, i32> = HashMap::new();
+    let mut unique: HashMap<Vec<u32>, u32> = HashMap::new();
     let mut chunks: Vec<&[f32]> = Vec::new();
     let mut index = Vec::with_capacity(b * t);
     for step in 0..t {
@@ -82,7 +85,7 @@ pub(super) fn prepare(
             let key: Vec<u32> = features.iter().map(|x| x.to_bits()).collect();
             let id = *unique.entry(key).or_insert_with(|| {
                 chunks.push(features);
-                (chunks.len() - 1) as i32
+                (chunks.len() - 1) as u32
             });
             index.push(id);
         }
@@ -92,9 +95,7 @@ pub(super) fn prepare(
         .flat_map(|i| chunks.iter().flat_map(move |c| &c[i * f..(i + 1) * f]))
         .copied()
         .collect();
-    let encoded = net.encode_demo(tensor2(demo_x, [l * chunks.len(), f], device), l);
-    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [b * t]), device);
-    let demo = encoded.select(index);
+    let demo = net.encode_demo(tensor2(demo_x, [l * chunks.len(), f], device), l);
 
     let keep = (0..t)
         .map(|step| {
@@ -127,6 +128,7 @@ pub(super) fn prepare(
         h0: tensor2(batch.h0.clone(), [b, c.hidden], device),
         keep,
         demo,
+        chunks: ChunkIndex::new(index),
         actions: Tensor::<2, Int>::from_data(TensorData::new(actions_i, [b * t, 1]), device),
         actions_host,
         mask: tensor1(mask_host.clone(), device),
@@ -136,7 +138,13 @@ pub(super) fn prepare(
 }
 
 pub(super) fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
-    let raw = net.sequence(&p.demo, p.h0.clone(), p.features.clone(), &p.keep);
+    let raw = net.sequence(
+        &p.demo,
+        &p.chunks,
+        p.h0.clone(),
+        p.features.clone(),
+        &p.keep,
+    );
     let (n, a) = (p.b * p.t, c.n_actions());
     let log_probs = log_softmax(raw.clone().narrow(1, 0, a), 1);
     let values = raw.clone().narrow(1, a, 1).reshape([n]);
