@@ -11,7 +11,9 @@
 #   e2e:    a fixed-budget DTSIL run without the early stop (E2E_CONFIG, default
 #           configs/key_door_treasure.toml; E2E_STEPS env steps, default 200000; more
 #           arguments go to dtsil-run, e.g. `deploy/bench.sh e2e --sync`): env steps/s acted
-#           and trained on, the CPU each process used, policy lag, update time.
+#           and trained on, the CPU each process used, policy lag, update time. E2E_BIN=DIR
+#           runs the binaries in DIR instead of building target/release (a reference build,
+#           e.g. of an earlier commit, timed the same way on the same machine).
 #   actors: e2e with --actors-per-core 0.5, 1, 2 and 4, on Key-Door-Treasure and Toy
 #           Montezuma, as one table.
 set -euo pipefail
@@ -48,11 +50,12 @@ bench_policy() {
 }
 
 bench_e2e() {
-    cargo build --release --quiet --workspace --bins
-    local out run supervisor
+    local bin="${E2E_BIN:-target/release}" out run supervisor
+    [[ -n "${E2E_BIN:-}" ]] || cargo build --release --quiet --workspace --bins
+    [[ -x "$bin/dtsil-run" ]] || { echo "error: no dtsil-run in E2E_BIN=$bin" >&2; return 1; }
     out="$(mktemp -d)"
     run="e2e-$$"
-    target/release/dtsil-run --config "${E2E_CONFIG:-configs/key_door_treasure.toml}" --run "$run" \
+    "$bin/dtsil-run" --config "${E2E_CONFIG:-configs/key_door_treasure.toml}" --run "$run" \
         --run-dir "$out/run" --steps "${E2E_STEPS:-200000}" --set run.stop_avg_return=1e9 "$@" \
         >"$out/dtsil-run.out" 2>"$out/dtsil-run.err" &
     supervisor=$!
