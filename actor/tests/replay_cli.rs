@@ -183,7 +183,7 @@ fn command_line_mistakes_exit_2_with_one_line() {
     }
     let (_, message) = failure(&dtsil_actor(&["replay", "--env", "pong", "--actions", "1"]));
     assert!(
-        message.contains("valid names are: key-door-treasure, toy-montezuma"),
+        message.contains("valid names are: key-door-treasure, toy-montezuma, point-maze"),
         "{message}"
     );
 }
@@ -255,4 +255,153 @@ fn help_works() {
         help.contains("--actions") && help.contains("--warmup"),
         "{help}"
     );
+}
+
+/// `envs/routes/NAME.json`, as a user passes it: `@PATH`.
+fn route_file(name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../envs/routes/{name}.json"));
+    format!("@{}", path.display())
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn replay_walks_maze_a_best_route_on_mujoco_for_9() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "point-maze",
+        "--start",
+        "7,9",
+        "--actions",
+        &route_file("point_maze_a_best"),
+        "--json",
+    ]);
+    let v = json(&out);
+    assert_eq!(v["return"], 9);
+    let steps = v["steps"].as_array().unwrap();
+    let paid: Vec<(usize, i64)> = steps
+        .iter()
+        .filter(|s| s["reward"] != 0)
+        .map(|s| {
+            (
+                s["t"].as_u64().unwrap() as usize,
+                s["reward"].as_i64().unwrap(),
+            )
+        })
+        .collect();
+    // The reference kinematics' events, at t = 13, 243, 253 (t counts from 0).
+    assert_eq!(paid.iter().map(|p| p.1).collect::<Vec<_>>(), [1, 2, 6]);
+    assert_eq!(paid.iter().map(|p| p.0).collect::<Vec<_>>(), [13, 243, 253]);
+    assert_eq!(steps.last().unwrap()["done"], true);
+    let first = &steps[0];
+    // The keys in the order the line prints them.
+    let stdout = String::from_utf8(out.stdout.clone()).unwrap();
+    let first_step = &stdout[stdout.find("\"steps\":[{").unwrap()..];
+    let first_step = &first_step[..first_step.find('}').unwrap()];
+    let keys: Vec<&str> = first_step
+        .split('"')
+        .skip(3)
+        .step_by(2)
+        .filter(|k| !k.is_empty() && !k.starts_with(':') && !k.starts_with(','))
+        .collect();
+    assert_eq!(
+        keys,
+        ["t", "action", "embedding", "reward", "done", "x", "y"],
+        "{first_step}"
+    );
+    assert_eq!(first["action"], serde_json::json!([0.5, 0.5]));
+    assert!(
+        (first["x"].as_f64().unwrap() - 7.125).abs() < 1e-9,
+        "{first}"
+    );
+    assert!(
+        (first["y"].as_f64().unwrap() - 9.125).abs() < 1e-9,
+        "{first}"
+    );
+    assert_eq!(first["embedding"], serde_json::json!([7, 9, 0]));
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn replay_of_maze_b_best_route_earns_12_and_its_lure_3() {
+    let maze_b = Path::new(env!("CARGO_MANIFEST_DIR")).join("../envs/maps/point_maze_b.txt");
+    let total = |route: &str| {
+        let out = dtsil_actor(&[
+            "replay",
+            "--env",
+            "point-maze",
+            "--map",
+            maze_b.to_str().unwrap(),
+            "--start",
+            "9,9",
+            "--actions",
+            &route_file(route),
+            "--json",
+        ]);
+        json(&out)["return"].clone()
+    };
+    assert_eq!(total("point_maze_b_best"), 12);
+    assert_eq!(total("point_maze_b_lure"), 3);
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn point_maze_mistakes_are_one_line_errors() {
+    let replay = |extra: &[&str]| {
+        let mut args = vec!["replay", "--env", "point-maze"];
+        args.extend(extra);
+        failure(&dtsil_actor(&args))
+    };
+    let (code, message) = replay(&["--start", "1,1", "--actions", "[[1,0]]"]);
+    assert_eq!(code, 1);
+    assert!(message.contains("start 1,1 is not free floor"), "{message}");
+    let (code, message) = replay(&["--actions", "[[1,0],[1]]"]);
+    assert_eq!(code, 2);
+    assert!(message.contains("item 2) is not an action"), "{message}");
+    let (code, message) = replay(&["--actions", "@/nonexistent/route.json"]);
+    assert_eq!(code, 2);
+    assert!(
+        message.contains("cannot read the actions file /nonexistent/route.json"),
+        "{message}"
+    );
+    let (code, message) = replay(&["--actions", "1"]);
+    assert_eq!(code, 1);
+    assert!(
+        message.contains("is not valid here; use continuous actions"),
+        "{message}"
+    );
+}
+
+#[cfg(not(feature = "mujoco"))]
+#[test]
+fn point_maze_without_mujoco_says_how_to_build_it() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "point-maze",
+        "--actions",
+        &route_file("point_maze_a_best"),
+    ]);
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(
+        message.contains("env `point-maze` is not in this build; build with `--features mujoco`"),
+        "{message}"
+    );
+}
+
+#[test]
+fn a_start_position_is_refused_by_the_grid_domains() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--start",
+        "1,1",
+        "--actions",
+        "1",
+    ]);
+    let (code, message) = failure(&out);
+    assert_eq!(code, 1);
+    assert!(message.contains("applies to point-maze only"), "{message}");
 }

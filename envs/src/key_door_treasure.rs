@@ -7,7 +7,7 @@
 //! equally wide. Embedding e_t = (x, y, Σr), x growing right and y down.
 
 use super::grid::{Cell, Domain, GridEnv, Level, Pos, Rewards, RoomSpec};
-use super::map::{Legend, MapError, MapProblem, MapSource, Row, StartFinder, parse_row};
+use super::map::{Legend, MapError, MapSource, Row, StartFinder, grid_rows, parse_row};
 use std::sync::Arc;
 
 pub const NAME: &str = "key-door-treasure";
@@ -48,46 +48,19 @@ const MAX_SIDE: usize = 255;
 
 /// Parses a map in the Key-Door-Treasure format.
 pub fn parse(source: &MapSource) -> Result<Level, MapError> {
+    let rows = grid_rows(source, MAX_SIDE)?;
+    let width = rows[0].1.chars().count();
+    let height = rows.len();
     let mut cells = Vec::new();
-    let mut width = 0;
-    let mut height = 0;
     let mut starts = StartFinder::default();
-    let mut blank_after_rows = None;
-    for (line_no, text) in source.lines() {
-        let text = text.trim_end();
-        if text.is_empty() {
-            if height > 0 {
-                blank_after_rows.get_or_insert(line_no);
-            }
-            continue;
-        }
-        if let Some(blank) = blank_after_rows {
-            // A blank line inside the grid is a row of no cells.
-            return Err(source.error(
-                Some((blank, 1)),
-                MapProblem::RaggedRow {
-                    found: 0,
-                    expected: width,
-                },
-            ));
-        }
-        if height == 0 {
-            width = text.chars().count();
-        }
-        if width > MAX_SIDE || height == MAX_SIDE {
-            return Err(source.error(Some((line_no, 1)), MapProblem::TooLarge { max: MAX_SIDE }));
-        }
+    for (y, &(line_no, text)) in rows.iter().enumerate() {
         let row = Row {
             line_no,
             text,
             block: 0,
-            y: height,
+            y,
         };
         parse_row(source, &LEGEND, row, width, &mut starts, &mut cells)?;
-        height += 1;
-    }
-    if height == 0 {
-        return Err(source.error(None, MapProblem::NoCells));
     }
     let start = starts.finish(source, &LEGEND)?;
     let room = RoomSpec {

@@ -11,6 +11,7 @@
 pub mod grid;
 pub mod key_door_treasure;
 mod map;
+pub mod point_maze;
 pub mod render;
 pub mod replay;
 pub mod search;
@@ -24,14 +25,19 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// The names [`make_env`] accepts.
-pub const ENV_NAMES: [&str; 2] = [key_door_treasure::NAME, toy_montezuma::NAME];
+pub const ENV_NAMES: [&str; 3] = [
+    key_door_treasure::NAME,
+    toy_montezuma::NAME,
+    point_maze::NAME,
+];
 
 /// The actions an env accepts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ActionSpace {
     /// `Action::Discrete(i)` for `i` in `0..n`.
     Discrete { n: u32 },
-    /// `Action::Continuous([dx, dy])` with each component in `low..=high` (MuJoCo mazes).
+    /// `Action::Continuous([dx, dy])` with finite components, which the env clips to
+    /// `low..=high` (MuJoCo mazes).
     Continuous { low: f32, high: f32 },
 }
 
@@ -39,8 +45,8 @@ impl ActionSpace {
     pub fn contains(&self, action: &Action) -> bool {
         match (*self, *action) {
             (ActionSpace::Discrete { n }, Action::Discrete(a)) => a < n,
-            (ActionSpace::Continuous { low, high }, Action::Continuous(a)) => {
-                a.iter().all(|v| (low..=high).contains(v))
+            (ActionSpace::Continuous { .. }, Action::Continuous(a)) => {
+                a.iter().all(|v| v.is_finite())
             }
             _ => false,
         }
@@ -52,7 +58,10 @@ impl fmt::Display for ActionSpace {
         match self {
             ActionSpace::Discrete { n } => write!(f, "discrete actions 0..={}", n - 1),
             ActionSpace::Continuous { low, high } => {
-                write!(f, "continuous actions dx:dy with each in {low}..={high}")
+                write!(
+                    f,
+                    "continuous actions dx:dy, each a finite number (clipped to {low}..={high})"
+                )
             }
         }
     }
@@ -106,6 +115,13 @@ pub enum EnvError {
         error: std::io::Error,
     },
     Map(MapError),
+    /// The env needs a simulator this build left out.
+    NotBuilt {
+        env: &'static str,
+        feature: &'static str,
+    },
+    /// The simulator refused the env's model.
+    Simulator(String),
 }
 
 impl fmt::Display for EnvError {
@@ -122,6 +138,11 @@ impl fmt::Display for EnvError {
                 path.display()
             ),
             EnvError::Map(e) => e.fmt(f),
+            EnvError::NotBuilt { env, feature } => write!(
+                f,
+                "env `{env}` is not in this build; build with `--features {feature}` and MUJOCO_DYNAMIC_LINK_DIR set to what deploy/fetch-mujoco.sh prints"
+            ),
+            EnvError::Simulator(e) => f.write_str(e),
         }
     }
 }
@@ -131,7 +152,7 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::ReadMap { error, .. } => Some(error),
             EnvError::Map(e) => Some(e),
-            EnvError::UnknownEnv(_) => None,
+            EnvError::UnknownEnv(_) | EnvError::NotBuilt { .. } | EnvError::Simulator(_) => None,
         }
     }
 }
@@ -199,6 +220,22 @@ pub trait Env: Send {
 
     fn is_done(&self) -> bool;
 
+    /// What a replay reports beside e_t after each step: the continuous position of the
+    /// point mazes, say. Empty for the grid domains.
+    fn details(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+
+    /// Makes every reset start exactly at `position` instead of the map's start and the
+    /// domain's noise (replays of a continuous domain); refused by envs whose start is a cell.
+    fn fix_start(&mut self, position: [f64; 2]) -> Result<(), String> {
+        let [x, y] = position;
+        Err(format!(
+            "env `{}` starts where its map says; a start position ({x},{y}) applies to point-maze only",
+            self.name()
+        ))
+    }
+
     /// The env as a grid of cells for pictures: every domain's embedding places the agent
     /// on a grid (Table 3, "State Representation").
     fn canvas(&self) -> &dyn Canvas;
@@ -238,6 +275,24 @@ pub fn make_env(
     match name {
         key_door_treasure::NAME => Ok(Box::new(key_door_treasure::new(source, warmup)?)),
         toy_montezuma::NAME => Ok(Box::new(toy_montezuma::new(source, warmup)?)),
+        point_maze::NAME => point_maze_env(source),
         _ => Err(EnvError::UnknownEnv(name.to_owned())),
     }
+}
+
+/// The point maze on MuJoCo; its stochasticity is the start noise, so `warmup` has no say.
+#[cfg(feature = "mujoco")]
+fn point_maze_env(source: Option<MapSource>) -> Result<Box<dyn Env>, EnvError> {
+    let maze = point_maze::load(source)?;
+    let physics = point_maze::mujoco::Physics::new(&maze).map_err(EnvError::Simulator)?;
+    Ok(Box::new(point_maze::PointMaze::new(maze, physics)))
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn point_maze_env(source: Option<MapSource>) -> Result<Box<dyn Env>, EnvError> {
+    point_maze::load(source)?;
+    Err(EnvError::NotBuilt {
+        env: point_maze::NAME,
+        feature: "mujoco",
+    })
 }

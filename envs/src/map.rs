@@ -14,19 +14,51 @@ pub struct MapSource<'a> {
 /// What is wrong with a map.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum MapProblem {
-    UnknownCharacter { found: char, legend: String },
-    RaggedRow { found: usize, expected: usize },
-    NoStart { start: char },
-    TwoStarts { start: char, first_line: usize },
+    UnknownCharacter {
+        found: char,
+        legend: String,
+    },
+    RaggedRow {
+        found: usize,
+        expected: usize,
+    },
+    NoStart {
+        start: char,
+    },
+    TwoStarts {
+        start: char,
+        first_line: usize,
+    },
     NoCells,
-    RoomHeader { found: String },
-    RoomTooTall { height: usize },
+    RoomHeader {
+        found: String,
+    },
+    RoomTooTall {
+        height: usize,
+    },
     GoalNotAfterHeader,
-    TwoRoomsInOnePlace { x: u8, y: u8, first_room: usize },
-    TooManyObjects { max: usize },
-    TooManyRooms { max: usize },
-    TooLarge { max: usize },
-    LevelTooLarge { max_cells: usize },
+    TwoRoomsInOnePlace {
+        x: u8,
+        y: u8,
+        first_room: usize,
+    },
+    TooManyObjects {
+        max: usize,
+    },
+    TooManyRooms {
+        max: usize,
+    },
+    TooLarge {
+        max: usize,
+    },
+    LevelTooLarge {
+        max_cells: usize,
+    },
+    MazeParams {
+        found: String,
+        example: &'static str,
+    },
+    OpenBorder,
 }
 
 impl fmt::Display for MapProblem {
@@ -74,6 +106,14 @@ impl fmt::Display for MapProblem {
                 f,
                 "the rooms spread over more than {max_cells} cells of the level grid; place them closer together or make them smaller"
             ),
+            MapProblem::MazeParams { found, example } => write!(
+                f,
+                "the maze's parameters: {found}; write them in the header as `{example}`"
+            ),
+            MapProblem::OpenBorder => write!(
+                f,
+                "the maze's border must be wall; put `#` all around the maze"
+            ),
             MapProblem::TooLarge { max } => write!(
                 f,
                 "the grid is larger than {max} cells on a side; make it at most {max} × {max}"
@@ -114,7 +154,7 @@ impl fmt::Display for MapError {
 
 impl std::error::Error for MapError {}
 
-impl MapSource<'_> {
+impl<'a> MapSource<'a> {
     pub fn error(&self, at: Option<(usize, usize)>, problem: MapProblem) -> MapError {
         MapError {
             file: self.file.to_owned(),
@@ -125,7 +165,7 @@ impl MapSource<'_> {
 
     /// The lines with their 1-based numbers; a trailing `\r` is dropped so maps written on
     /// Windows read the same, and `;` lines are comments.
-    pub fn lines(&self) -> impl Iterator<Item = (usize, &str)> {
+    pub fn lines(&self) -> impl Iterator<Item = (usize, &'a str)> + use<'a> {
         self.text
             .lines()
             .map(|l| l.strip_suffix('\r').unwrap_or(l))
@@ -247,4 +287,43 @@ pub fn parse_row(
         ));
     }
     Ok(())
+}
+
+/// The rows of a single-grid map: its non-blank lines (`;` comments left out) with their
+/// line numbers, as many as there are and no more than `max_side` of at most `max_side`
+/// characters; a blank line between rows is a row of no cells. Widths beyond the first row
+/// are the callers' to check, cell by cell.
+pub fn grid_rows<'a>(
+    source: &MapSource<'a>,
+    max_side: usize,
+) -> Result<Vec<(usize, &'a str)>, MapError> {
+    let mut rows: Vec<(usize, &'a str)> = Vec::new();
+    let mut blank_after_rows = None;
+    for (line_no, text) in source.lines() {
+        let text = text.trim_end();
+        if text.is_empty() {
+            if !rows.is_empty() {
+                blank_after_rows.get_or_insert(line_no);
+            }
+            continue;
+        }
+        let width = rows.first().map_or(text, |r| r.1).chars().count();
+        if let Some(blank) = blank_after_rows {
+            return Err(source.error(
+                Some((blank, 1)),
+                MapProblem::RaggedRow {
+                    found: 0,
+                    expected: width,
+                },
+            ));
+        }
+        if width > max_side || rows.len() == max_side {
+            return Err(source.error(Some((line_no, 1)), MapProblem::TooLarge { max: max_side }));
+        }
+        rows.push((line_no, text));
+    }
+    if rows.is_empty() {
+        return Err(source.error(None, MapProblem::NoCells));
+    }
+    Ok(rows)
 }

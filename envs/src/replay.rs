@@ -7,14 +7,16 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use std::fmt;
 
-/// One replayed step: `embedding` is the state after `action`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One replayed step: `embedding` is the state after `action`, `details` what the env
+/// reports beside it ([`Env::details`]).
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReplayStep {
     pub t: usize,
     pub action: Action,
     pub embedding: Embedding,
     pub reward: f32,
     pub done: bool,
+    pub details: Vec<(&'static str, f64)>,
 }
 
 /// A replayed episode (or its beginning).
@@ -40,8 +42,8 @@ impl Replay {
             .collect()
     }
 
-    /// `{"return": R, "steps": [{"t", "action", "embedding", "reward", "done"}, …]}`, whole
-    /// numbers written as integers, keys in that order.
+    /// `{"return": R, "steps": [{"t", "action", "embedding", "reward", "done", details…}, …]}`,
+    /// whole numbers written as integers, keys in that order (details by name).
     pub fn to_json(&self) -> String {
         #[derive(Serialize)]
         struct JsonStep {
@@ -50,6 +52,8 @@ impl Replay {
             embedding: Embedding,
             reward: Value,
             done: bool,
+            #[serde(flatten)]
+            details: serde_json::Map<String, Value>,
         }
         #[derive(Serialize)]
         struct JsonReplay {
@@ -68,6 +72,11 @@ impl Replay {
                     embedding: s.embedding,
                     reward: number(f64::from(s.reward)),
                     done: s.done,
+                    details: s
+                        .details
+                        .iter()
+                        .map(|&(name, v)| (name.to_owned(), json!(v)))
+                        .collect(),
                 })
                 .collect(),
         };
@@ -119,6 +128,7 @@ pub fn replay(env: &mut dyn Env, seed: u64, actions: &[Action]) -> Result<Replay
                 embedding: step.embedding,
                 reward: step.reward,
                 done: step.done,
+                details: env.details(),
             }),
             Err(error) => return Err(ReplayError { replay, t, error }),
         }
@@ -126,11 +136,15 @@ pub fn replay(env: &mut dyn Env, seed: u64, actions: &[Action]) -> Result<Replay
     Ok(replay)
 }
 
-/// Parses `3,3,0,…` (discrete) or `0.5:-1,…` (continuous dx:dy); empty means no actions.
+/// Parses `3,3,0,…` (discrete), `0.5:-1,…` (continuous dx:dy), or a JSON array of either
+/// (`[3,3,0]`, `[[0.5,-1],[1,0]]`); empty means no actions.
 pub fn parse_actions(list: &str) -> Result<Vec<Action>, String> {
     let list = list.trim();
     if list.is_empty() {
         return Ok(Vec::new());
+    }
+    if list.starts_with('[') {
+        return parse_json_actions(list);
     }
     list.split(',')
         .enumerate()
@@ -153,6 +167,35 @@ pub fn parse_actions(list: &str) -> Result<Vec<Action>, String> {
                         Err(bad())
                     }
                 }
+            }
+        })
+        .collect()
+}
+
+/// A JSON array of actions: integers, or [dx, dy] pairs of numbers.
+fn parse_json_actions(list: &str) -> Result<Vec<Action>, String> {
+    let items: Vec<Value> = serde_json::from_str(list).map_err(|e| {
+        format!("the actions are not a JSON array ({e}); write e.g. [[0.5,-1],[1,0]] or [3,3,0]")
+    })?;
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, item)| {
+            let bad = || {
+                format!(
+                    "`{item}` (item {}) is not an action; write an integer like 3 or a pair [dx, dy] of two numbers",
+                    i + 1
+                )
+            };
+            if let Some(a) = item.as_u64() {
+                return u32::try_from(a).map(Action::Discrete).map_err(|_| bad());
+            }
+            match item.as_array().map(Vec::as_slice) {
+                Some([dx, dy]) => match (dx.as_f64(), dy.as_f64()) {
+                    (Some(dx), Some(dy)) => Ok(Action::Continuous([dx as f32, dy as f32])),
+                    _ => Err(bad()),
+                },
+                _ => Err(bad()),
             }
         })
         .collect()
@@ -181,6 +224,36 @@ mod tests {
         assert!(parse_actions("-1").is_err());
         assert!(parse_actions("up").is_err());
         assert!(parse_actions("nan:1").is_err());
+    }
+
+    #[test]
+    fn parses_json_action_lists() {
+        assert_eq!(
+            parse_actions("[[0.5, -1], [1, 0]]").unwrap(),
+            vec![
+                Action::Continuous([0.5, -1.0]),
+                Action::Continuous([1.0, 0.0])
+            ]
+        );
+        assert_eq!(
+            parse_actions("[3, 0]").unwrap(),
+            vec![Action::Discrete(3), Action::Discrete(0)]
+        );
+        assert!(
+            parse_actions("[[1, 0], [1]]")
+                .unwrap_err()
+                .contains("item 2")
+        );
+        assert!(
+            parse_actions("[[1, \"a\"]]")
+                .unwrap_err()
+                .contains("item 1")
+        );
+        assert!(
+            parse_actions("[[1, 0]")
+                .unwrap_err()
+                .contains("not a JSON array")
+        );
     }
 
     #[test]

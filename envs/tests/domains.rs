@@ -396,7 +396,7 @@ fn make_env_knows_both_domains_and_names_the_valid_ones() {
     assert!(matches!(err, EnvError::UnknownEnv(_)));
     assert_eq!(
         err.to_string(),
-        "unknown env `montezuma`; valid names are: key-door-treasure, toy-montezuma"
+        "unknown env `montezuma`; valid names are: key-door-treasure, toy-montezuma, point-maze"
     );
     fn is_send<T: Send>(_: &T) {}
     is_send(&env);
@@ -435,6 +435,8 @@ fn the_embedded_maps_equal_the_shared_definitions() {
     for (file, embedded) in [
         ("key_door_treasure.txt", key_door_treasure::MAP),
         ("toy_montezuma_map.txt", toy_montezuma::MAP),
+        ("point_maze_a.txt", envs::point_maze::MAZE_A),
+        ("point_maze_b.txt", envs::point_maze::MAZE_B),
     ] {
         let text = std::fs::read_to_string(shared.join(file)).unwrap();
         assert_eq!(

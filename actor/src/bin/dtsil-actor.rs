@@ -50,7 +50,8 @@ struct RunArgs {
 
 #[derive(Args)]
 struct ReplayArgs {
-    /// The environment: key-door-treasure or toy-montezuma.
+    /// The environment: key-door-treasure, toy-montezuma or point-maze (built with the
+    /// `mujoco` feature).
     #[arg(long, value_parser = env_name)]
     env: String,
     /// A map file in the environment's format (default: the paper's map).
@@ -64,9 +65,14 @@ struct ReplayArgs {
     #[arg(long, value_name = "N")]
     warmup: Option<usize>,
     /// Comma-separated actions, e.g. 3,3,0 (grid domains: 0 up, 1 down, 2 left, 3 right,
-    /// 4 no-op).
+    /// 4 no-op), dx:dy pairs, or a JSON array ([[1,0],[0.5,-1]] for point-maze); @PATH reads
+    /// them from a file.
     #[arg(long, value_parser = action_list, allow_hyphen_values = true)]
     actions: ActionList,
+    /// Start every episode exactly at this position X,Y instead of the map's start with its
+    /// noise (point-maze).
+    #[arg(long, value_name = "X,Y", value_parser = position, allow_hyphen_values = true)]
+    start: Option<[f64; 2]>,
     /// Print one JSON object {"return": R, "steps": [...]} instead of a table.
     #[arg(long)]
     json: bool,
@@ -82,7 +88,24 @@ struct ReplayArgs {
 struct ActionList(Vec<Action>);
 
 fn action_list(s: &str) -> Result<ActionList, String> {
-    parse_actions(s).map(ActionList)
+    match s.strip_prefix('@') {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| {
+                format!("cannot read the actions file {path}: {e}; give an existing file after @")
+            })?;
+            parse_actions(&text).map_err(|e| format!("{path}: {e}"))
+        }
+        None => parse_actions(s),
+    }
+    .map(ActionList)
+}
+
+fn position(s: &str) -> Result<[f64; 2], String> {
+    let parsed = s.split_once(',').and_then(|(x, y)| {
+        let (x, y) = (x.trim().parse::<f64>().ok()?, y.trim().parse::<f64>().ok()?);
+        (x.is_finite() && y.is_finite()).then_some([x, y])
+    });
+    parsed.ok_or_else(|| format!("`{s}` is not a position; write X,Y, e.g. 7,9"))
 }
 
 fn env_name(s: &str) -> Result<String, String> {
@@ -151,6 +174,9 @@ fn run_command(args: RunArgs) -> Result<(), String> {
 fn replay_command(args: ReplayArgs) -> Result<(), String> {
     let mut env =
         make_env(&args.env, args.map.as_deref(), args.warmup).map_err(|e| e.to_string())?;
+    if let Some(start) = args.start {
+        env.fix_start(start)?;
+    }
     let outcome = replay(env.as_mut(), args.seed, &args.actions.0);
     let mut out = io::stdout().lock();
     let written = match &outcome {
@@ -205,6 +231,7 @@ fn write_table(
         embedding,
         reward,
         done,
+        details,
     } in &replay.steps
     {
         let action = match action {
@@ -212,9 +239,13 @@ fn write_table(
             Action::Continuous([dx, dy]) => format!("{dx}:{dy}"),
         };
         let embedding = embedding.to_string();
+        let details: String = details
+            .iter()
+            .map(|(name, v)| format!("  {name} {v:.4}"))
+            .collect();
         writeln!(
             out,
-            "{t:>5}  {action:>6}  {embedding:<24}  {reward:>7}  {done}"
+            "{t:>5}  {action:>6}  {embedding:<24}  {reward:>7}  {done}{details}"
         )?;
     }
     let over = if env.is_done() { ", episode over" } else { "" };
