@@ -28,7 +28,7 @@ bench_buffer() {
 }
 
 bench_envs() {
-    cargo bench -p envs --bench envs
+    MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)" cargo bench -p envs --features mujoco --bench envs
 }
 
 bench_policy() {

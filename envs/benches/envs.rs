@@ -1,4 +1,6 @@
-//! Raw env steps per second of the grid domains, through `Box<dyn Env>` as actors use them.
+//! Raw env steps per second of the grid domains, through `Box<dyn Env>` as actors use them;
+//! with feature `mujoco`, the point maze on MuJoCo (10 physics steps per agent step) beside
+//! the spec's reference kinematics on the same random actions.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use envs::{Env, make_env};
@@ -57,5 +59,49 @@ fn envs(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, envs);
+/// Maze A with random actions in [−1, 1]²: MuJoCo, and the reference kinematics as the
+/// figure the simulator is measured against.
+#[cfg(feature = "mujoco")]
+fn point_maze(c: &mut Criterion) {
+    use envs::point_maze::kinematics::Kinematics;
+    use envs::point_maze::{PointMaze, load};
+    use std::sync::Arc;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let actions: Vec<Action> = (0..STEPS)
+        .map(|_| Action::Continuous([rng.random_range(-1.0..=1.0), rng.random_range(-1.0..=1.0)]))
+        .collect();
+    let maze = load(None).expect("built-in maze");
+    let mut group = c.benchmark_group("point-maze");
+    group.throughput(Throughput::Elements(STEPS as u64));
+    let mut run = |name: &str, env: &mut dyn Env| {
+        env.reset(0);
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                for &a in &actions {
+                    let t = env.step(a).expect("valid action");
+                    if t.done {
+                        env.reset(0);
+                    }
+                    black_box(t);
+                }
+            })
+        });
+    };
+    run(
+        "step mujoco",
+        make_env("point-maze", None, None)
+            .expect("built-in maze")
+            .as_mut(),
+    );
+    run(
+        "step reference kinematics",
+        &mut PointMaze::new(Arc::clone(&maze), Kinematics::new(maze)),
+    );
+    group.finish();
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn point_maze(_: &mut Criterion) {}
+
+criterion_group!(benches, envs, point_maze);
 criterion_main!(benches);
