@@ -310,6 +310,14 @@ impl Env for GridEnv {
         out[one_hot + max_w + usize::from(pos.y)] = 1.0;
     }
 
+    fn room(&self, embedding: &Embedding) -> Option<u32> {
+        self.domain
+            .room_in_embedding
+            .then(|| self.position_of(embedding))
+            .flatten()
+            .map(|pos| u32::from(pos.room))
+    }
+
     fn time_limit(&self) -> usize {
         self.domain.time_limit
     }

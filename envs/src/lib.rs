@@ -220,6 +220,12 @@ pub trait Env: Send {
 
     fn is_done(&self) -> bool;
 
+    /// The room an embedding lies in, for domains made of rooms (Toy Montezuma's 24); `None`
+    /// for single-room domains and for embeddings that name no place.
+    fn room(&self, _embedding: &Embedding) -> Option<u32> {
+        None
+    }
+
     /// What a replay reports beside e_t after each step: the continuous position of the
     /// point mazes, say. Empty for the grid domains.
     fn details(&self) -> Vec<(&'static str, f64)> {

@@ -126,6 +126,9 @@ fn toy_montezuma_has_24_rooms_and_starts_in_room_0_at_level_place_5_1() {
     assert_eq!(env.time_limit(), 1000);
     // The goal room (level place 1 4) is room 15 in file order.
     assert_eq!(env.level().room_place(15), (1, 4));
+    assert_eq!(env.room(&e(&[15, 5, 5, 11600])), Some(15));
+    assert_eq!(env.room(&e(&[24, 5, 5, 0])), None, "no room 24");
+    assert_eq!(kdt(0).room(&e(&[1, 10, 0])), None, "one room, none named");
 }
 
 #[test]

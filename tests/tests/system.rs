@@ -171,6 +171,13 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
         })
         .collect();
     assert!(entries.len() == 2 && entries[0] < entries[1], "{stdout}");
+    // KDT has one room: cells and the best return, no room count.
+    assert!(
+        stdout
+            .lines()
+            .all(|l| l.contains(" cells, best return ") && !l.contains("rooms")),
+        "{stdout}"
+    );
     for steps in [2000, 15000] {
         let png = fs::read(pictures.join(format!("coverage-{steps}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG");

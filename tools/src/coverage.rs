@@ -9,6 +9,7 @@ use envs::render;
 use experiment::config::ExperimentConfig;
 use image::RgbImage;
 use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
+use std::collections::BTreeSet;
 use std::path::Path;
 
 use crate::Error;
@@ -16,8 +17,14 @@ use crate::Error;
 /// One picture: the buffer after the first episodes that add up to `env_steps` steps.
 pub struct Coverage {
     pub env_steps: u64,
-    /// Entries of the buffer then.
+    /// Entries of the buffer then (distinct embeddings).
     pub entries: usize,
+    /// Distinct places of the entries on the env's canvas (embeddings without the return).
+    pub cells: usize,
+    /// Distinct rooms of the entries, for domains made of rooms.
+    pub rooms: Option<usize>,
+    /// The best return of an entry's trajectory.
+    pub best_return: f64,
     pub image: RgbImage,
 }
 
@@ -57,9 +64,21 @@ pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, Error> 
         let trajectories: Vec<_> = (0..buffer.len())
             .map(|i| buffer.trajectory_embeddings(i))
             .collect();
+        let entries = buffer.entries();
+        let cells: BTreeSet<_> = entries
+            .iter()
+            .filter_map(|e| env.canvas().locate(&e.embedding))
+            .collect();
+        let rooms: BTreeSet<u32> = entries
+            .iter()
+            .filter_map(|e| env.room(&e.embedding))
+            .collect();
         out.push(Coverage {
             env_steps: point,
             entries: buffer.len(),
+            cells: cells.len(),
+            rooms: (!rooms.is_empty()).then_some(rooms.len()),
+            best_return: entries.iter().map(|e| e.ret).fold(0.0, f64::max),
             image: render::visits_image(env.canvas(), &trajectories),
         });
     }

@@ -109,7 +109,8 @@ enum Command {
     /// The cells the buffer's trajectories visit at points of a run (Fig. 5), one PNG each.
     ///
     /// Rebuilds the buffer from the run's episode log and writes
-    /// OUT_DIR/coverage-STEPS.png for every point.
+    /// OUT_DIR/coverage-STEPS.png for every point; prints each with the buffer's entries,
+    /// their distinct cells (and rooms, on Toy Montezuma) and the best return then.
     Coverage {
         /// Directory for the PNGs (created if missing) [default: the run folder].
         #[arg(long)]
@@ -193,7 +194,16 @@ fn coverage(out_dir: &Path, points: &[u64], run_dir: &Path) -> Result<(), Error>
     for picture in pictures {
         let path = out_dir.join(format!("coverage-{}.png", picture.env_steps));
         envs::render::save_png(&picture.image, &path)?;
-        println!("{} ({} entries)", path.display(), picture.entries);
+        let rooms = picture
+            .rooms
+            .map_or(String::new(), |r| format!(", {r} rooms"));
+        println!(
+            "{} ({} entries, {} cells{rooms}, best return {})",
+            path.display(),
+            picture.entries,
+            picture.cells,
+            picture.best_return
+        );
     }
     Ok(())
 }
