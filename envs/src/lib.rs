@@ -115,10 +115,16 @@ pub enum EnvError {
         error: std::io::Error,
     },
     Map(MapError),
-    /// The env needs a simulator this build left out.
+    /// The env needs a simulator this build left out; `setup` says how to provide it.
     NotBuilt {
         env: &'static str,
         feature: &'static str,
+        setup: &'static str,
+    },
+    /// The env takes no random warm-up actions (its start is randomised otherwise).
+    NoWarmup {
+        env: &'static str,
+        why: &'static str,
     },
     /// The simulator refused the env's model.
     Simulator(String),
@@ -138,9 +144,17 @@ impl fmt::Display for EnvError {
                 path.display()
             ),
             EnvError::Map(e) => e.fmt(f),
-            EnvError::NotBuilt { env, feature } => write!(
+            EnvError::NotBuilt {
+                env,
+                feature,
+                setup,
+            } => write!(
                 f,
-                "env `{env}` is not in this build; build with `--features {feature}` and MUJOCO_DYNAMIC_LINK_DIR set to what deploy/fetch-mujoco.sh prints"
+                "env `{env}` is not in this build; build with `--features {feature}` and {setup}"
+            ),
+            EnvError::NoWarmup { env, why } => write!(
+                f,
+                "env `{env}` takes no warm-up actions ({why}); leave the warm-up unset or 0"
             ),
             EnvError::Simulator(e) => f.write_str(e),
         }
@@ -152,7 +166,10 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::ReadMap { error, .. } => Some(error),
             EnvError::Map(e) => Some(e),
-            EnvError::UnknownEnv(_) | EnvError::NotBuilt { .. } | EnvError::Simulator(_) => None,
+            EnvError::UnknownEnv(_)
+            | EnvError::NotBuilt { .. }
+            | EnvError::NoWarmup { .. }
+            | EnvError::Simulator(_) => None,
         }
     }
 }
@@ -281,12 +298,16 @@ pub fn make_env(
     match name {
         key_door_treasure::NAME => Ok(Box::new(key_door_treasure::new(source, warmup)?)),
         toy_montezuma::NAME => Ok(Box::new(toy_montezuma::new(source, warmup)?)),
+        point_maze::NAME if warmup.is_some_and(|n| n > 0) => Err(EnvError::NoWarmup {
+            env: point_maze::NAME,
+            why: "its start is the seed's noise around `S`",
+        }),
         point_maze::NAME => point_maze_env(source),
         _ => Err(EnvError::UnknownEnv(name.to_owned())),
     }
 }
 
-/// The point maze on MuJoCo; its stochasticity is the start noise, so `warmup` has no say.
+/// The point maze on MuJoCo.
 #[cfg(feature = "mujoco")]
 fn point_maze_env(source: Option<MapSource>) -> Result<Box<dyn Env>, EnvError> {
     let maze = point_maze::load(source)?;
@@ -300,5 +321,6 @@ fn point_maze_env(source: Option<MapSource>) -> Result<Box<dyn Env>, EnvError> {
     Err(EnvError::NotBuilt {
         env: point_maze::NAME,
         feature: "mujoco",
+        setup: "MUJOCO_DYNAMIC_LINK_DIR set to what deploy/fetch-mujoco.sh prints",
     })
 }

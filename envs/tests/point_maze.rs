@@ -215,6 +215,12 @@ fn make_env_builds_the_mujoco_maze_and_names_a_bad_map() {
         )
     );
     std::fs::remove_dir_all(dir).unwrap();
+    let err = make_env("point-maze", None, Some(3)).err().unwrap();
+    assert_eq!(
+        err.to_string(),
+        "env `point-maze` takes no warm-up actions (its start is the seed's noise around `S`); leave the warm-up unset or 0"
+    );
+    assert!(make_env("point-maze", None, Some(0)).is_ok());
 }
 
 #[test]
