@@ -28,10 +28,7 @@ impl Kinematics {
     fn solid(&self, c: usize, r: usize) -> bool {
         match self.maze.cell(c, r) {
             MazeCell::Wall => true,
-            MazeCell::Door(_) => {
-                let i = self.maze.doors.iter().position(|d| (d.0, d.1) == (c, r));
-                i.is_some_and(|i| !self.open[i])
-            }
+            MazeCell::Door(_) => self.maze.door_at(c, r).is_some_and(|i| !self.open[i]),
             _ => false,
         }
     }

@@ -82,6 +82,8 @@ pub struct Maze {
     /// one step touches several).
     pub doors: Vec<(usize, usize, Colour)>,
     pub treasure: Option<(usize, usize)>,
+    /// The best total the map allows: every key, every door it can open, the treasure.
+    max_return: i32,
 }
 
 impl Maze {
@@ -118,18 +120,33 @@ impl Maze {
 
     /// The best total the map allows: every key, every door it can open, the treasure.
     pub fn max_return(&self) -> i32 {
-        let doors_opened: i32 = Colour::ALL
-            .iter()
-            .map(|&colour| {
-                let keys = self.keys.iter().filter(|k| k.2 == colour).count();
-                let doors = self.doors.iter().filter(|d| d.2 == colour).count();
-                keys.min(doors) as i32
-            })
-            .sum();
-        self.keys.len() as i32 * super::KEY_REWARD
-            + doors_opened * super::DOOR_REWARD
-            + i32::from(self.treasure.is_some()) * super::TREASURE_REWARD
+        self.max_return
     }
+
+    /// The index (reading order) of the key at column `c`, row `r`, if one is there.
+    pub fn key_at(&self, c: usize, r: usize) -> Option<usize> {
+        self.keys.iter().position(|k| (k.0, k.1) == (c, r))
+    }
+
+    /// The index (reading order) of the door at column `c`, row `r`, if one is there.
+    pub fn door_at(&self, c: usize, r: usize) -> Option<usize> {
+        self.doors.iter().position(|d| (d.0, d.1) == (c, r))
+    }
+}
+
+/// Every key, as many doors of each colour as there are keys of it, the treasure.
+fn best_total(maze: &Maze) -> i32 {
+    let doors_opened: i32 = Colour::ALL
+        .iter()
+        .map(|&colour| {
+            let keys = maze.keys.iter().filter(|k| k.2 == colour).count();
+            let doors = maze.doors.iter().filter(|d| d.2 == colour).count();
+            keys.min(doors) as i32
+        })
+        .sum();
+    maze.keys.len() as i32 * super::KEY_REWARD
+        + doors_opened * super::DOOR_REWARD
+        + i32::from(maze.treasure.is_some()) * super::TREASURE_REWARD
 }
 
 /// Reads a maze; errors name the file, line and column.
@@ -204,6 +221,7 @@ pub fn parse(source: &MapSource) -> Result<Maze, MapError> {
         keys: Vec::new(),
         doors: Vec::new(),
         treasure: None,
+        max_return: 0,
     };
     for r in 0..height {
         for c in 0..width {
@@ -218,6 +236,7 @@ pub fn parse(source: &MapSource) -> Result<Maze, MapError> {
     if maze.keys.len() > MAX_OBJECTS || maze.doors.len() > MAX_OBJECTS {
         return Err(source.error(None, MapProblem::TooManyObjects { max: MAX_OBJECTS }));
     }
+    maze.max_return = best_total(&maze);
     Ok(maze)
 }
 

@@ -113,7 +113,7 @@ impl<M: Motion> PointMaze<M> {
         let clear = x.is_finite()
             && y.is_finite()
             && self
-                .solid_squares(0)
+                .closed_squares()
                 .all(|sq| distance_to_square(centre, sq) >= r);
         if !(x > 0.0 && y > 0.0 && x < w && y < h && clear) {
             return Err(format!(
@@ -208,28 +208,21 @@ impl<M: Motion> PointMaze<M> {
     }
 
     fn key_taken_at(&self, c: usize, r: usize) -> bool {
-        let i = self.maze.keys.iter().position(|k| (k.0, k.1) == (c, r));
+        let i = self.maze.key_at(c, r);
         i.is_some_and(|i| self.state.keys_taken & (1 << i) != 0)
     }
 
     fn door_open_at(&self, c: usize, r: usize) -> bool {
-        let i = self.maze.doors.iter().position(|d| (d.0, d.1) == (c, r));
+        let i = self.maze.door_at(c, r);
         i.is_some_and(|i| self.state.doors_open & (1 << i) != 0)
     }
 
-    /// The squares of walls and of doors closed in `doors_open`'s complement.
-    fn solid_squares(&self, doors_open: u64) -> impl Iterator<Item = [f64; 4]> + '_ {
+    /// The squares of the walls and of every door, closed as at an episode's start.
+    fn closed_squares(&self) -> impl Iterator<Item = [f64; 4]> + '_ {
         let maze = &self.maze;
         (0..maze.height)
             .flat_map(move |r| (0..maze.width).map(move |c| (c, r)))
-            .filter(move |&(c, r)| match maze.cell(c, r) {
-                MazeCell::Wall => true,
-                MazeCell::Door(_) => {
-                    let i = maze.doors.iter().position(|d| (d.0, d.1) == (c, r));
-                    i.is_some_and(|i| doors_open & (1 << i) == 0)
-                }
-                _ => false,
-            })
+            .filter(move |&(c, r)| matches!(maze.cell(c, r), MazeCell::Wall | MazeCell::Door(_)))
             .map(move |(c, r)| maze.square(c, r))
     }
 
@@ -241,7 +234,7 @@ impl<M: Motion> PointMaze<M> {
         let [x, y] = self.state.centre;
         let here = maze.cell_of(x, y);
         let mut reward = 0;
-        if let Some(i) = maze.keys.iter().position(|k| Some((k.0, k.1)) == here)
+        if let Some(i) = here.and_then(|(c, r)| maze.key_at(c, r))
             && self.state.keys_taken & (1 << i) == 0
         {
             self.state.keys_taken |= 1 << i;
