@@ -194,7 +194,11 @@ fn ppo_sil_replays_its_own_better_than_expected_steps() {
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
 
     // Continued, the run's learner resumes with the replay it had, not an empty one.
-    assert!(dir.join("sil_replay.bin").exists());
+    assert!(
+        dir.join("sil_replay.bin").exists(),
+        "no replay saved; the learner's log:\n{}",
+        fs::read_to_string(dir.join("learner.log")).unwrap_or_default()
+    );
     let before = *replay.last().unwrap();
     let first: Value =
         serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();

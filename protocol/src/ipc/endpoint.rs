@@ -6,12 +6,17 @@ use super::qos::BUFFER;
 use super::{Ipc, IpcError, iox, run_config};
 use crate::run::RunId;
 use iceoryx2::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// One process's membership in a run: an iceoryx2 node under the run's prefix.
 pub struct Endpoint {
     node: Node<Ipc>,
     run: RunId,
+    /// A termination signal has been seen. iceoryx2 hands a signal to the first check that
+    /// asks for it and then forgets it, so without this a process that saw the signal in
+    /// one place (a retry pause, say) would find itself running at the next check.
+    terminated: AtomicBool,
 }
 
 impl Endpoint {
@@ -29,6 +34,7 @@ impl Endpoint {
         Ok(Self {
             node,
             run: run.clone(),
+            terminated: AtomicBool::new(false),
         })
     }
 
@@ -57,15 +63,23 @@ impl Endpoint {
         &self.run
     }
 
-    /// False once a termination signal has arrived; returns at once.
+    /// False once a termination signal has arrived, here or at any earlier check; returns
+    /// at once.
     pub fn is_running(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_ok()
+        self.sleep_while_running(Duration::ZERO)
     }
 
     /// Sleeps up to `period` (less if a signal arrives); false once a termination signal
-    /// has arrived.
+    /// has arrived, here or at any earlier check.
     pub fn sleep_while_running(&self, period: Duration) -> bool {
-        self.node.wait(period).is_ok()
+        if self.terminated.load(Ordering::Relaxed) {
+            return false;
+        }
+        let running = self.node.wait(period).is_ok();
+        if !running {
+            self.terminated.store(true, Ordering::Relaxed);
+        }
+        running
     }
 
     pub(crate) fn node(&self) -> &Node<Ipc> {
