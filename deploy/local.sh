@@ -5,7 +5,19 @@
 #   deploy/local.sh [--config FILE] [--actors N | --actors-per-core K] [--seed S]
 #                   [--steps N] [--run-dir DIR] [--sync] [--set SECTION.KEY=VALUE ...]
 # Prints the run folder (logs, metrics.jsonl, curves.png, summary.json) at the end.
+#
+# The actor is built with the MuJoCo point mazes (feature `mujoco`) when
+# deploy/fetch-mujoco.sh can provide the library, and without them otherwise (a point-maze
+# run then says so). It is built in a cargo run of its own so that no other process links
+# MuJoCo; both builds keep their artifacts side by side, so neither rebuilds the other's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet --workspace --bins
+if MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)"; then
+    export MUJOCO_DYNAMIC_LINK_DIR
+    cargo build --release --quiet -p actor --features mujoco
+else
+    echo "warning: building the actor without the MuJoCo point mazes (see the error above)" >&2
+    cargo build --release --quiet -p actor
+fi
+cargo build --release --quiet -p buffer-service -p learner -p supervisor -p tools --bins
 exec target/release/dtsil-run "$@"

@@ -7,7 +7,7 @@
 use envs::grid::GridEnv;
 use envs::render;
 use envs::search::search;
-use envs::{Env, key_door_treasure, toy_montezuma};
+use envs::{Domain, Env, key_door_treasure, toy_montezuma};
 use protocol::{Action, Embedding};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,12 +1,12 @@
 //! The grid world under both grid domains of the paper: Key-Door-Treasure (§4.2, one room)
 //! and Toy Montezuma's Revenge (§4.3, rooms on a level grid). The two differ only in their
-//! map format, rewards, time limit, warm-up and embedding layout ([`Domain`]); the rules of
+//! map format, rewards, time limit, warm-up and embedding layout ([`GridRules`]); the rules of
 //! movement, keys, doors, traps and goals are one implementation here.
 //!
 //! The level is compiled once into flat arrays shared by every env of a process; the state
 //! of an episode is a few integers (objects taken are a bitmask), so a step allocates nothing.
 
-use super::{ActionSpace, Env, StepError, Transition};
+use super::{ActionSpace, Domain, Env, StepError, Transition};
 use crate::render::{Canvas, ObjectKind, Tile};
 use protocol::{Action, Embedding};
 use rand::{RngExt, SeedableRng};
@@ -124,7 +124,7 @@ impl GridState {
 
 /// The parts of a grid domain that are not the map (Table 3).
 #[derive(Debug)]
-pub struct Domain {
+pub struct GridRules {
     pub name: &'static str,
     pub time_limit: usize,
     /// Random actions before step 0 by default.
@@ -138,13 +138,13 @@ pub struct Domain {
 #[derive(Debug, Clone)]
 pub struct GridEnv {
     level: Arc<Level>,
-    domain: &'static Domain,
+    domain: &'static GridRules,
     warmup: usize,
     state: GridState,
 }
 
 impl GridEnv {
-    pub fn new(level: Arc<Level>, domain: &'static Domain, warmup: Option<usize>) -> GridEnv {
+    pub fn new(level: Arc<Level>, domain: &'static GridRules, warmup: Option<usize>) -> GridEnv {
         let state = GridState::start(&level);
         GridEnv {
             level,
@@ -251,7 +251,7 @@ impl GridEnv {
     }
 }
 
-impl Env for GridEnv {
+impl Domain for GridEnv {
     fn name(&self) -> &'static str {
         self.domain.name
     }
@@ -322,6 +322,12 @@ impl Env for GridEnv {
         self.domain.time_limit
     }
 
+    fn canvas(&self) -> &dyn Canvas {
+        self
+    }
+}
+
+impl Env for GridEnv {
     fn warmup(&self) -> usize {
         self.warmup
     }
@@ -370,10 +376,6 @@ impl Env for GridEnv {
 
     fn is_done(&self) -> bool {
         self.state.done
-    }
-
-    fn canvas(&self) -> &dyn Canvas {
-        self
     }
 }
 

@@ -6,7 +6,7 @@
 //! `#` wall, `.` floor, `S` start, `A` apple, `K` key, `D` door, `T` treasure, all rows
 //! equally wide. Embedding e_t = (x, y, Σr), x growing right and y down.
 
-use super::grid::{Cell, Domain, GridEnv, Level, Pos, Rewards, RoomSpec};
+use super::grid::{Cell, GridEnv, GridRules, Level, Pos, Rewards, RoomSpec};
 use super::map::{Legend, MapError, MapSource, Row, StartFinder, grid_rows, parse_row};
 use std::sync::Arc;
 
@@ -15,7 +15,7 @@ pub const NAME: &str = "key-door-treasure";
 /// The map of the paper (`envs/maps/key_door_treasure.txt`).
 pub const MAP: &str = include_str!("../maps/key_door_treasure.txt");
 
-pub static DOMAIN: Domain = Domain {
+pub static DOMAIN: GridRules = GridRules {
     name: NAME,
     time_limit: 35,
     warmup: 3,

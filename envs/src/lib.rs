@@ -23,6 +23,7 @@ use crate::render::Canvas;
 use protocol::{Action, Embedding};
 use std::fmt;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// The names [`make_env`] accepts.
 pub const ENV_NAMES: [&str; 3] = [
@@ -180,11 +181,10 @@ impl From<MapError> for EnvError {
     }
 }
 
-/// One environment of the paper. Object safe, so an actor can hold `Vec<Box<dyn Env>>`.
-///
-/// A new env stands at its map's start with no warm-up taken; call [`Env::reset`] to begin
-/// an episode.
-pub trait Env: Send {
+/// What a domain is without being stepped: its name, action space, sizes, the features of
+/// its embeddings and its picture. A process that only reads embeddings (the learner, the
+/// plots) needs this much and no simulator; [`make_domain`] gives it.
+pub trait Domain: Send {
     /// The name [`make_env`] knows the env by.
     fn name(&self) -> &'static str;
 
@@ -193,12 +193,12 @@ pub trait Env: Send {
     /// How many integers every embedding of this env holds.
     fn embedding_dim(&self) -> usize;
 
-    /// How many floats [`Env::features`] writes.
+    /// How many floats [`Domain::features`] writes.
     fn feature_dim(&self) -> usize;
 
     /// The policy's float input for an embedding (the "embed the input state e_t" layer of
     /// Appendix E takes these): each component scaled to about 0..1. `out.len()` must be
-    /// [`Env::feature_dim`].
+    /// [`Domain::feature_dim`].
     fn features(&self, embedding: &Embedding, out: &mut [f32]);
 
     /// Shape (height, width, channels) of the observation o_t the policy's convolutional
@@ -207,14 +207,31 @@ pub trait Env: Send {
         None
     }
 
-    /// Writes o_t; only meaningful when [`Env::observation_shape`] is `Some`, and then
+    /// The most steps an episode has after the warm-up (Table 3, "Time limit").
+    fn time_limit(&self) -> usize;
+
+    /// The room an embedding lies in, for domains made of rooms (Toy Montezuma's 24); `None`
+    /// for single-room domains and for embeddings that name no place.
+    fn room(&self, _embedding: &Embedding) -> Option<u32> {
+        None
+    }
+
+    /// The env as a grid of cells for pictures: every domain's embedding places the agent
+    /// on a grid (Table 3, "State Representation").
+    fn canvas(&self) -> &dyn Canvas;
+}
+
+/// One environment of the paper, to be stepped. Object safe, so an actor can hold
+/// `Vec<Box<dyn Env>>`.
+///
+/// A new env stands at its map's start with no warm-up taken; call [`Env::reset`] to begin
+/// an episode.
+pub trait Env: Domain {
+    /// Writes o_t; only meaningful when [`Domain::observation_shape`] is `Some`, and then
     /// `out.len()` must be the product of the shape.
     fn write_observation(&self, out: &mut [f32]) {
         debug_assert!(out.is_empty(), "this env has no observation tensor");
     }
-
-    /// The most steps an episode has after the warm-up (Table 3, "Time limit").
-    fn time_limit(&self) -> usize;
 
     /// The size of the random warm-up before step 0 (Table 3, "Stochasticity"): the number
     /// of uniformly random actions on the grid domains.
@@ -226,7 +243,7 @@ pub trait Env: Send {
     fn reset(&mut self, seed: u64) -> Embedding;
 
     /// Takes one action. Refused (and nothing changes) after the episode ended or for an
-    /// action outside [`Env::action_space`].
+    /// action outside [`Domain::action_space`].
     fn step(&mut self, action: Action) -> Result<Transition, StepError>;
 
     /// The current embedding e_t (exact integers).
@@ -236,12 +253,6 @@ pub trait Env: Send {
     fn elapsed(&self) -> usize;
 
     fn is_done(&self) -> bool;
-
-    /// The room an embedding lies in, for domains made of rooms (Toy Montezuma's 24); `None`
-    /// for single-room domains and for embeddings that name no place.
-    fn room(&self, _embedding: &Embedding) -> Option<u32> {
-        None
-    }
 
     /// What a replay reports beside e_t after each step: the continuous position of the
     /// point mazes, say. Empty for the grid domains.
@@ -258,10 +269,6 @@ pub trait Env: Send {
             self.name()
         ))
     }
-
-    /// The env as a grid of cells for pictures: every domain's embedding places the agent
-    /// on a grid (Table 3, "State Representation").
-    fn canvas(&self) -> &dyn Canvas;
 
     /// The current state as text, one character per cell.
     fn render_text(&self) -> String {
@@ -281,30 +288,64 @@ pub fn make_env(
     map: Option<&Path>,
     warmup: Option<usize>,
 ) -> Result<Box<dyn Env>, EnvError> {
-    if !ENV_NAMES.contains(&name) {
-        return Err(EnvError::UnknownEnv(name.to_owned()));
-    }
-    let loaded = match map {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|error| EnvError::ReadMap {
-                path: path.to_owned(),
-                error,
-            })?;
-            Some((path.display().to_string(), text))
-        }
-        None => None,
-    };
+    check_warmup(name, warmup)?;
+    let loaded = read_map(name, map)?;
     let source = loaded.as_ref().map(|(file, text)| MapSource { file, text });
     match name {
         key_door_treasure::NAME => Ok(Box::new(key_door_treasure::new(source, warmup)?)),
         toy_montezuma::NAME => Ok(Box::new(toy_montezuma::new(source, warmup)?)),
-        point_maze::NAME if warmup.is_some_and(|n| n > 0) => Err(EnvError::NoWarmup {
-            env: point_maze::NAME,
-            why: "its start is the seed's noise around `S`",
-        }),
         point_maze::NAME => point_maze_env(source),
         _ => Err(EnvError::UnknownEnv(name.to_owned())),
     }
+}
+
+/// What [`make_env`] would refuse of `name`, `map` and `warmup`, found without a simulator
+/// (a build without the env's feature refuses the env itself, which this cannot see).
+pub fn check_env(name: &str, map: Option<&Path>, warmup: Option<usize>) -> Result<(), EnvError> {
+    check_warmup(name, warmup)?;
+    make_domain(name, map).map(drop)
+}
+
+fn check_warmup(name: &str, warmup: Option<usize>) -> Result<(), EnvError> {
+    if name == point_maze::NAME && warmup.is_some_and(|n| n > 0) {
+        return Err(EnvError::NoWarmup {
+            env: point_maze::NAME,
+            why: "its start is the seed's noise around `S`",
+        });
+    }
+    Ok(())
+}
+
+/// The domain called `name` on the map file `map` (or the paper's map), with no simulator
+/// behind it: what the learner and the plots need, in any build. (The point maze's is the
+/// reference kinematics, which nothing can step through a [`Domain`].)
+pub fn make_domain(name: &str, map: Option<&Path>) -> Result<Box<dyn Domain>, EnvError> {
+    let loaded = read_map(name, map)?;
+    let source = loaded.as_ref().map(|(file, text)| MapSource { file, text });
+    match name {
+        point_maze::NAME => {
+            let maze = point_maze::load(source)?;
+            let motion = point_maze::kinematics::Kinematics::new(Arc::clone(&maze));
+            Ok(Box::new(point_maze::PointMaze::new(maze, motion)))
+        }
+        _ => Ok(make_env(name, map, None)? as Box<dyn Domain>),
+    }
+}
+
+/// The text of the map file `map` of env `name` with its file name, or `None` for the
+/// paper's map; an unknown env or an unreadable file is an error.
+fn read_map(name: &str, map: Option<&Path>) -> Result<Option<(String, String)>, EnvError> {
+    if !ENV_NAMES.contains(&name) {
+        return Err(EnvError::UnknownEnv(name.to_owned()));
+    }
+    map.map(|path| {
+        let text = std::fs::read_to_string(path).map_err(|error| EnvError::ReadMap {
+            path: path.to_owned(),
+            error,
+        })?;
+        Ok((path.display().to_string(), text))
+    })
+    .transpose()
 }
 
 /// The point maze on MuJoCo.

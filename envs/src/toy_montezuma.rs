@@ -11,7 +11,7 @@
 //! Embedding e_t = (room, x, y, Σr) where room is the room's index in file order (0..23 on
 //! the paper's map, whose start room at level place (5, 1) is room 0).
 
-use super::grid::{Cell, Domain, GridEnv, Level, Pos, Rewards, RoomSpec};
+use super::grid::{Cell, GridEnv, GridRules, Level, Pos, Rewards, RoomSpec};
 use super::map::{Legend, MapError, MapProblem, MapSource, Row, StartFinder, parse_row};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -21,7 +21,7 @@ pub const NAME: &str = "toy-montezuma";
 /// The map of the paper (`envs/maps/toy_montezuma_map.txt`).
 pub const MAP: &str = include_str!("../maps/toy_montezuma_map.txt");
 
-pub static DOMAIN: Domain = Domain {
+pub static DOMAIN: GridRules = GridRules {
     name: NAME,
     time_limit: 1000,
     warmup: 5,

@@ -3,7 +3,8 @@
 use envs::grid::{Cell, GridEnv, Pos};
 use envs::search::search;
 use envs::{
-    ActionSpace, Env, EnvError, MapSource, StepError, key_door_treasure, make_env, toy_montezuma,
+    ActionSpace, Domain, Env, EnvError, MapSource, StepError, key_door_treasure, make_env,
+    toy_montezuma,
 };
 use protocol::{Action, Embedding};
 use std::collections::BTreeSet;

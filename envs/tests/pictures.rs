@@ -1,7 +1,7 @@
 //! Pictures show the map in the paper's colours and the trajectories over it.
 
 use envs::render::{self, ObjectKind, Tile};
-use envs::{Env, key_door_treasure, toy_montezuma};
+use envs::{Domain, Env, key_door_treasure, toy_montezuma};
 use image::Rgb;
 use protocol::{Action, Embedding};
 

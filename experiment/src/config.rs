@@ -195,6 +195,30 @@ pub struct DtsilConfig {
     pub sl_accuracy_threshold: f32,
     /// Windows of buffer trajectories per SL batch.
     pub sl_batch: usize,
+    /// f of Eq. 1, the env reward as the agent's reward sees it (the baselines' too).
+    pub reward_shaping: RewardShaping,
+}
+
+/// f(r_t) of Eq. 1 (§4.1): 2·clip(r, −1, 1) on the grid domains and Atari, r itself on the
+/// point mazes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardShaping {
+    /// f(r) = 2·clip(r, −1, 1).
+    #[default]
+    Clip2,
+    /// f(r) = r.
+    Identity,
+}
+
+impl RewardShaping {
+    /// f(r).
+    pub fn apply(self, r: f32) -> f32 {
+        match self {
+            RewardShaping::Clip2 => 2.0 * r.clamp(-1.0, 1.0),
+            RewardShaping::Identity => r,
+        }
+    }
 }
 
 impl Default for DtsilConfig {
@@ -207,6 +231,7 @@ impl Default for DtsilConfig {
             sl_beta_end: 1.0,
             sl_accuracy_threshold: 0.85,
             sl_batch: 32,
+            reward_shaping: RewardShaping::Clip2,
         }
     }
 }

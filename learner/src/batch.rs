@@ -2,8 +2,8 @@
 //! sequences with their targets (Eq. 2), buffer windows become SL sequences (Eq. 3).
 
 use crate::gae::gae;
-use envs::Env;
-use policy::{PpoTargets, SequenceBatch};
+use envs::Domain;
+use policy::{Head, PpoTargets, SequenceBatch};
 use protocol::{Action, RolloutSegment, SlWindow};
 
 /// The sizes a batch is laid out with.
@@ -13,6 +13,39 @@ pub struct Layout {
     /// m + 1 embeddings per demonstration chunk.
     pub demo_len: usize,
     pub hidden: usize,
+    /// The policy's head: which kind of action a step holds.
+    pub head: Head,
+}
+
+impl Layout {
+    /// The layout of batches for a policy of shape `c`.
+    pub fn of(c: &policy::PolicyConfig) -> Layout {
+        Layout {
+            feature_dim: c.feature_dim,
+            demo_len: c.demo_len,
+            hidden: c.hidden,
+            head: c.head,
+        }
+    }
+
+    /// Whether `action` is of the kind the head takes (and, continuous, finite).
+    fn fits(&self, action: &Action) -> bool {
+        match (self.head, action) {
+            (Head::Categorical { n_actions }, Action::Discrete(a)) => (*a as usize) < n_actions,
+            (Head::Gaussian { .. }, Action::Continuous(a)) => a.iter().all(|v| v.is_finite()),
+            _ => false,
+        }
+    }
+}
+
+/// log π(a | …) from one row of the head's policy outputs (logits, or a Gaussian's means
+/// with its log-std) for an action [`check_segment`] has matched to the head.
+pub fn log_prob(outputs: &[f32], log_std: Option<&[f32]>, action: &Action) -> f32 {
+    match (action, log_std) {
+        (Action::Discrete(a), None) => policy::log_prob(outputs, *a as usize),
+        (Action::Continuous(a), Some(log_std)) => policy::gaussian_log_prob(outputs, log_std, a),
+        _ => unreachable!("check_segment matches every action to the head"),
+    }
 }
 
 /// A segment with its GAE advantages and returns.
@@ -47,15 +80,22 @@ pub fn prepare(segment: &RolloutSegment, gamma: f32, lambda: f32) -> Prepared<'_
 /// clipped ratio is taken against π_prox, the learner's policy at the update's start, and each
 /// step's surrogate is weighted by π_prox/π_behav (truncated at `cap` in [`ppo_batch`]), so
 /// segments an older policy collected neither get clipped away wholesale nor push the policy
-/// further than ε from where it is. `logits` are the learner's, batch-major over a
-/// [`ppo_batch`] of all `prepared` with `t` steps per sequence. Returns the mean
-/// ½(log π_prox − log π_behav)² over the steps: how far the actors' policy was behind.
-pub fn set_proximal(prepared: &mut [Prepared], logits: &[f32], t: usize, n_actions: usize) -> f64 {
+/// further than ε from where it is. `outputs` are the learner's policy outputs (logits, or
+/// means beside `log_std`), `width` per step, batch-major over a [`ppo_batch`] of all
+/// `prepared` with `t` steps per sequence. Returns the mean ½(log π_prox − log π_behav)² over
+/// the steps: how far the actors' policy was behind.
+pub fn set_proximal(
+    prepared: &mut [Prepared],
+    outputs: &[f32],
+    log_std: Option<&[f32]>,
+    t: usize,
+    width: usize,
+) -> f64 {
     let (mut kl, mut steps) = (0.0f64, 0usize);
     for (i, p) in prepared.iter_mut().enumerate() {
-        for (step, &action) in p.segment.actions.iter().enumerate() {
-            let at = (i * t + step) * n_actions;
-            let log_prox = policy::log_prob(&logits[at..at + n_actions], action as usize);
+        for (step, action) in p.segment.actions.iter().enumerate() {
+            let at = (i * t + step) * width;
+            let log_prox = log_prob(&outputs[at..at + width], log_std, action);
             let d = f64::from(log_prox - p.segment.log_probs[step]);
             kl += 0.5 * d * d;
             steps += 1;
@@ -94,6 +134,9 @@ pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> 
     }
     if s.chunk.iter().any(|&c| c as usize >= s.chunks.len()) {
         return Err("a step points at a missing demo chunk".into());
+    }
+    if let Some(a) = s.actions.iter().find(|a| !layout.fits(a)) {
+        return Err(format!("action {a:?} is not one the policy's head takes"));
     }
     let finite = s
         .features
@@ -155,7 +198,7 @@ pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> Seque
             batch.demo_features[at * d * f..(at + 1) * d * f]
                 .copy_from_slice(&s.chunks[s.chunk[step] as usize]);
             batch.reset[at] = s.reset[step];
-            batch.actions[at] = s.actions[step];
+            set_action(&mut batch, at, &s.actions[step]);
             batch.mask[at] = 1.0;
         }
     }
@@ -166,7 +209,7 @@ pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> Seque
 /// trajectory exactly, so at step i it stands at the window's i-th embedding, its GRU was
 /// reset at the window start (a chunk start), and the chunk in force is the window's first
 /// m + 1 embeddings (zero rows past the trajectory's end); the target is the stored action.
-pub fn sl_batch(windows: &[SlWindow], env: &dyn Env, layout: &Layout) -> SequenceBatch {
+pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> SequenceBatch {
     let b = windows.len();
     let t = windows
         .iter()
@@ -183,6 +226,10 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Env, layout: &Layout) -> Sequenc
             env.features(e, &mut chunk[row * f..(row + 1) * f]);
         }
         for (step, action) in w.actions.iter().enumerate() {
+            // A stored action of another kind (a buffer of another domain) is not imitated.
+            if !layout.fits(action) {
+                continue;
+            }
             let at = i * t + step;
             env.features(
                 &w.embeddings[step],
@@ -190,18 +237,29 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Env, layout: &Layout) -> Sequenc
             );
             batch.demo_features[at * d * f..(at + 1) * d * f].copy_from_slice(&chunk);
             batch.reset[at] = step == 0;
-            batch.actions[at] = match action {
-                Action::Discrete(a) => *a,
-                Action::Continuous(_) => 0,
-            };
+            set_action(&mut batch, at, action);
             batch.mask[at] = 1.0;
         }
     }
     batch
 }
 
+/// Step `at`'s action, in the field its kind goes to (one the layout fits).
+fn set_action(batch: &mut SequenceBatch, at: usize, action: &Action) {
+    match action {
+        Action::Discrete(a) => batch.actions[at] = *a,
+        Action::Continuous(a) => {
+            batch.action_vectors[at * a.len()..(at + 1) * a.len()].copy_from_slice(a)
+        }
+    }
+}
+
 fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
     let (f, d) = (layout.feature_dim, layout.demo_len);
+    let (discrete, vectors) = match layout.head {
+        Head::Categorical { .. } => (b * t, 0),
+        Head::Gaussian { dims } => (0, b * t * dims),
+    };
     SequenceBatch {
         b,
         t,
@@ -209,7 +267,8 @@ fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
         features: vec![0.0; b * t * f],
         reset: vec![false; b * t],
         h0: vec![0.0; b * layout.hidden],
-        actions: vec![0; b * t],
+        actions: vec![0; discrete],
+        action_vectors: vec![0.0; vectors],
         mask: vec![0.0; b * t],
     }
 }
@@ -224,6 +283,7 @@ mod tests {
         feature_dim: 3,
         demo_len: 11,
         hidden: 4,
+        head: Head::Categorical { n_actions: 5 },
     };
 
     fn segment(n: usize) -> RolloutSegment {
@@ -237,7 +297,7 @@ mod tests {
                 .collect(),
             chunk: (0..n).map(|t| (t >= 1) as u16).collect(),
             reset: (0..n).map(|t| t == 1).collect(),
-            actions: (0..n as u32).collect(),
+            actions: (0..n as u32).map(Action::Discrete).collect(),
             log_probs: vec![-1.0; n],
             values: vec![0.0; n],
             rewards: vec![1.0; n],
@@ -278,7 +338,7 @@ mod tests {
         for row in [uniform, peaked, uniform, peaked, uniform, uniform] {
             logits.extend_from_slice(&row);
         }
-        let kl = set_proximal(&mut prepared, &logits, 3, 3);
+        let kl = set_proximal(&mut prepared, &logits, None, 3, 3);
         // Segment a took actions 0, 1, 2; segment b took action 0.
         let third = (1.0f32 / 3.0).ln();
         let half = 0.5f32.ln();
@@ -309,8 +369,63 @@ mod tests {
         s.rewards[0] = f32::NAN;
         assert!(check_segment(&s, &LAYOUT).is_err());
         let mut s = segment(2);
-        s.actions.push(1);
+        s.actions.push(Action::Discrete(1));
         assert!(check_segment(&s, &LAYOUT).is_err());
+        let mut s = segment(2);
+        s.actions[1] = Action::Discrete(5);
+        assert!(
+            check_segment(&s, &LAYOUT)
+                .unwrap_err()
+                .contains("Discrete(5)")
+        );
+        // A continuous action for a categorical head, and the other way round.
+        let mut s = segment(2);
+        s.actions[0] = Action::Continuous([0.5, 0.5]);
+        assert!(check_segment(&s, &LAYOUT).is_err());
+        assert!(check_segment(&segment(2), &GAUSSIAN).is_err());
+        let mut s = continuous_segment(2);
+        s.actions[1] = Action::Continuous([f32::NAN, 0.0]);
+        assert!(check_segment(&s, &GAUSSIAN).is_err());
+    }
+
+    const GAUSSIAN: Layout = Layout {
+        head: Head::Gaussian { dims: 2 },
+        ..LAYOUT
+    };
+
+    /// [`segment`] with continuous actions (t, −t/2), some outside [−1, 1] as samples can be.
+    fn continuous_segment(n: usize) -> RolloutSegment {
+        RolloutSegment {
+            actions: (0..n)
+                .map(|t| Action::Continuous([t as f32, -(t as f32) / 2.0]))
+                .collect(),
+            ..segment(n)
+        }
+    }
+
+    #[test]
+    fn continuous_actions_reach_the_batch_and_the_proximal_policy() {
+        let (a, b) = (continuous_segment(3), continuous_segment(1));
+        check_segment(&a, &GAUSSIAN).unwrap();
+        let mut prepared = vec![prepare(&a, 0.99, 0.95), prepare(&b, 0.99, 0.95)];
+        let members: Vec<&Prepared> = prepared.iter().collect();
+        let (batch, _) = ppo_batch(&members, &GAUSSIAN, 1.0);
+        assert!(batch.actions.is_empty());
+        assert_eq!(
+            batch.action_vectors,
+            [
+                0.0, -0.0, 1.0, -0.5, 2.0, -1.0, 0.0, -0.0, 0.0, 0.0, 0.0, 0.0
+            ]
+        );
+        // Means all 0 and σ = 1 in both components: log π(a) = −|a|²/2 − ln 2π.
+        let means = vec![0.0f32; 2 * 3 * 2];
+        set_proximal(&mut prepared, &means, Some(&[0.0, 0.0]), 3, 2);
+        let ln_2pi = (2.0 * std::f32::consts::PI).ln();
+        for (step, a) in [[0.0f32, 0.0], [1.0, -0.5], [2.0, -1.0]].iter().enumerate() {
+            let expected = -(a[0] * a[0] + a[1] * a[1]) / 2.0 - ln_2pi;
+            let found = prepared[0].proximal_log_probs[step];
+            assert!((found - expected).abs() < 1e-5, "{found} vs {expected}");
+        }
     }
 
     #[test]

@@ -55,7 +55,7 @@ mod tests {
         RolloutSegment {
             embeddings: xs.iter().map(|&x| e(x)).collect(),
             rewards: rewards.to_vec(),
-            actions: vec![0; xs.len()],
+            actions: vec![protocol::Action::Discrete(0); xs.len()],
             ..RolloutSegment::default()
         }
     }

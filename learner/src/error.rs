@@ -52,8 +52,6 @@ pub enum LearnerError {
         found: PolicyConfig,
         needed: PolicyConfig,
     },
-    #[error("env {env} has continuous actions: not supported by this learner")]
-    ContinuousActions { env: &'static str },
     #[error("cannot create run folder {}: {source}", path.display())]
     RunFolder {
         path: PathBuf,

@@ -8,7 +8,7 @@ use crate::error::LearnerError;
 use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
 use crate::update::{self, Queued, UpdateInputs, UpdateState};
-use envs::{ActionSpace, Env, make_env};
+use envs::{ActionSpace, Domain, make_domain};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 pub struct Learner<'a> {
     config: ExperimentConfig,
-    env: Box<dyn Env>,
+    env: Box<dyn Domain>,
     layout: Layout,
     trainer: Trainer,
     state: LearnerState,
@@ -40,19 +40,15 @@ pub struct Learner<'a> {
 }
 
 /// The policy shape a config implies (Appendix E with the env's sizes).
-pub fn policy_config(
-    config: &ExperimentConfig,
-    env: &dyn Env,
-) -> Result<PolicyConfig, LearnerError> {
-    let n = match env.action_space() {
-        ActionSpace::Discrete { n } => n as usize,
+pub fn policy_config(config: &ExperimentConfig, env: &dyn Domain) -> PolicyConfig {
+    let mut pc = match env.action_space() {
+        ActionSpace::Discrete { n } => PolicyConfig::categorical(env.feature_dim(), n as usize),
         ActionSpace::Continuous { .. } => {
-            return Err(LearnerError::ContinuousActions { env: env.name() });
+            PolicyConfig::gaussian(env.feature_dim(), protocol::CONTINUOUS_DIMS)
         }
     };
-    let mut pc = PolicyConfig::categorical(env.feature_dim(), n);
     pc.demo_len = config.dtsil.demo_len + 1;
-    Ok(pc)
+    pc
 }
 
 /// Runs the learner of `run` until a termination signal; `resume` continues from a
@@ -67,12 +63,8 @@ pub fn run_learner(
         path: run_dir.to_owned(),
         source,
     })?;
-    let env = make_env(
-        &config.env.name,
-        config.env.map.as_deref(),
-        config.env.warmup,
-    )?;
-    let pc = policy_config(&config, env.as_ref())?;
+    let env = make_domain(&config.env.name, config.env.map.as_deref())?;
+    let pc = policy_config(&config, env.as_ref());
     let hyper = PpoHyper {
         lr: config.ppo.lr,
         clip: config.ppo.clip,
@@ -127,11 +119,7 @@ pub fn run_learner(
         value_coef: config.sil.value_coef,
         max_advantage: config.sil.max_advantage,
     });
-    let layout = Layout {
-        feature_dim: pc.feature_dim,
-        demo_len: pc.demo_len,
-        hidden: pc.hidden,
-    };
+    let layout = Layout::of(&pc);
     let sil = config
         .run
         .algo
@@ -305,8 +293,10 @@ impl Learner<'_> {
             seed::derive(run_seed, &[stream::LEARNER, version]),
         );
         let mut sl = Vec::with_capacity(plan.len());
+        // β = 0 (the point mazes, Table 2) trains no SL term: no batch is fetched for it.
+        let imitates = self.config.run.algo.imitates() && self.state.beta.beta() > 0.0;
         for step in &plan {
-            sl.push(if self.config.run.algo.imitates() {
+            sl.push(if imitates {
                 self.sl_batch(step.sl_seed)?
             } else {
                 None
@@ -449,6 +439,7 @@ mod tests {
             feature_dim: 1,
             demo_len: 1,
             hidden: 2,
+            head: policy::Head::Categorical { n_actions: 5 },
         };
         let config = ExperimentConfig::default();
         let replay = open_replay(&config, &layout, Some(&checkpoint));

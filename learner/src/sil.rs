@@ -27,7 +27,7 @@ use std::path::Path;
 pub const REPLAY_FILE: &str = "sil_replay.bin";
 const KIND: &str = "the PPO+SIL replay";
 const MAGIC: &[u8; 8] = b"DTSILSIL";
-const FORMAT_VERSION: u32 = 1;
+const FORMAT_VERSION: u32 = 2;
 
 /// Keeps a never-drawn priority above zero, so every stored segment can be drawn again once
 /// the value function has moved.
@@ -326,6 +326,7 @@ mod tests {
         feature_dim: 1,
         demo_len: 1,
         hidden: 2,
+        head: policy::Head::Categorical { n_actions: 5 },
     };
 
     /// A segment of env 0 with these rewards and dones, every value 0.
@@ -339,7 +340,7 @@ mod tests {
             embeddings: vec![protocol::Embedding::new(&[0]).unwrap(); n],
             chunk: vec![0; n],
             reset: vec![false; n],
-            actions: vec![1; n],
+            actions: vec![protocol::Action::Discrete(1); n],
             log_probs: vec![-1.0; n],
             values: vec![0.0; n],
             rewards: rewards.to_vec(),

@@ -210,9 +210,10 @@ pub fn update(
     } else {
         let segments: Vec<&RolloutSegment> = prepared.iter().map(|p| p.segment).collect();
         let seqs = batch::segment_sequences(&segments, layout);
-        let (logits, _) = trainer.evaluate(&seqs);
-        let n_actions = trainer.config().n_actions();
-        batch::set_proximal(&mut prepared, &logits, seqs.t, n_actions)
+        let (outputs, _) = trainer.evaluate(&seqs);
+        let log_std = trainer.log_std();
+        let width = trainer.config().n_actions();
+        batch::set_proximal(&mut prepared, &outputs, log_std.as_deref(), seqs.t, width)
     };
 
     let beta = learner.beta.beta();

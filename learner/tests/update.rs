@@ -7,7 +7,7 @@ use learner::checkpoint::LearnerState;
 use learner::schedule::BetaSchedule;
 use learner::update::{self, Queued, UpdateInputs, UpdateReport, UpdateState};
 use policy::{PolicyConfig, PpoHyper, SequenceBatch, Trainer};
-use protocol::{Embedding, RolloutSegment};
+use protocol::{Action, Embedding, RolloutSegment};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -24,11 +24,7 @@ fn policy_config() -> PolicyConfig {
 }
 
 fn layout(c: &PolicyConfig) -> Layout {
-    Layout {
-        feature_dim: c.feature_dim,
-        demo_len: c.demo_len,
-        hidden: c.hidden,
-    }
+    Layout::of(c)
 }
 
 /// A segment of `n` steps acted by a uniform policy, with rewards at some steps and a
@@ -50,7 +46,7 @@ fn segment(c: &PolicyConfig, env: u32, n: usize, seed: u64) -> RolloutSegment {
         chunk: (0..n).map(|t| u16::from(t >= n / 2)).collect(),
         reset: vec![false; n],
         actions: (0..n)
-            .map(|_| rng.random_range(0..ACTIONS as u32))
+            .map(|_| Action::Discrete(rng.random_range(0..ACTIONS as u32)))
             .collect(),
         log_probs: vec![-(ACTIONS as f32).ln(); n],
         values: vec![0.0; n],

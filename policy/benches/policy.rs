@@ -37,6 +37,7 @@ fn batch(c: &PolicyConfig, b: usize, t: usize, rng: &mut ChaCha8Rng) -> Sequence
         actions: (0..b * t)
             .map(|_| rng.random_range(0..c.n_actions() as u32))
             .collect(),
+        action_vectors: Vec::new(),
         mask: vec![1.0; b * t],
     }
 }

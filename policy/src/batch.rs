@@ -1,5 +1,7 @@
 //! The learner's inputs and outputs, as plain vectors.
 
+use crate::{Head, PolicyConfig};
+
 /// B sequences of T steps for training, batch-major (index b·T + t).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SequenceBatch {
@@ -15,8 +17,12 @@ pub struct SequenceBatch {
     pub reset: Vec<bool>,
     /// B × hidden: agent GRU state before step 0 (ignored where `reset[b·T]` is set).
     pub h0: Vec<f32>,
-    /// B × T: the action taken (behaviour action for PPO, the demo's action for SL).
+    /// B × T: the discrete action taken (behaviour action for PPO, the demo's action for SL)
+    /// under a categorical head; empty under a Gaussian one.
     pub actions: Vec<u32>,
+    /// B × T × D: the continuous action taken, as sampled (before the env clips it), under a
+    /// Gaussian head of D components; empty under a categorical one.
+    pub action_vectors: Vec<f32>,
     /// B × T: 1 for real steps, 0 for padding at the end of short sequences.
     pub mask: Vec<f32>,
 }
@@ -120,7 +126,9 @@ pub struct TrainStats {
     pub entropy: f32,
     /// Supervised imitation loss (Eq. 3) over the SL batch.
     pub sl_loss: f32,
-    /// Fraction of SL steps whose most likely action is the demo's action.
+    /// Fraction of SL steps whose most likely action is the demo's action (under a Gaussian
+    /// head: whose mean, clipped to [−1, 1] as the env clips, is within
+    /// [`crate::SL_MATCH_TOLERANCE`] of the demo's action in every component).
     pub sl_accuracy: f32,
     /// ½·mean((log π − log π_old)²), as baselines reports it.
     pub approx_kl: f32,
@@ -135,26 +143,26 @@ pub struct TrainStats {
 }
 
 impl SequenceBatch {
-    /// Panics with the name of the first field whose length does not fit B, T and the sizes.
-    pub(crate) fn check(
-        &self,
-        demo_len: usize,
-        feature_dim: usize,
-        hidden: usize,
-        n_actions: usize,
-    ) {
+    /// Panics with the name of the first field whose length does not fit B, T and the sizes,
+    /// or whose actions are not the head's kind.
+    pub(crate) fn check(&self, c: &PolicyConfig) {
         let n = self.b * self.t;
         assert!(n > 0, "SequenceBatch: b and t must be positive");
+        let (discrete, vectors) = match c.head {
+            Head::Categorical { .. } => (n, 0),
+            Head::Gaussian { dims } => (0, n * dims),
+        };
         let fields = [
             (
                 "demo_features",
                 self.demo_features.len(),
-                n * demo_len * feature_dim,
+                n * c.demo_len * c.feature_dim,
             ),
-            ("features", self.features.len(), n * feature_dim),
+            ("features", self.features.len(), n * c.feature_dim),
             ("reset", self.reset.len(), n),
-            ("h0", self.h0.len(), self.b * hidden),
-            ("actions", self.actions.len(), n),
+            ("h0", self.h0.len(), self.b * c.hidden),
+            ("actions", self.actions.len(), discrete),
+            ("action_vectors", self.action_vectors.len(), vectors),
             ("mask", self.mask.len(), n),
         ];
         for (name, len, expected) in fields {
@@ -162,8 +170,20 @@ impl SequenceBatch {
         }
         for (i, (&a, &m)) in self.actions.iter().zip(&self.mask).enumerate() {
             assert!(
-                m == 0.0 || (a as usize) < n_actions,
+                m == 0.0 || (a as usize) < c.n_actions(),
                 "SequenceBatch::actions[{i}] = {a} is out of range"
+            );
+        }
+        let width = c.n_actions();
+        for (i, (a, &m)) in self
+            .action_vectors
+            .chunks(width)
+            .zip(&self.mask)
+            .enumerate()
+        {
+            assert!(
+                m == 0.0 || a.iter().all(|x| x.is_finite()),
+                "SequenceBatch::action_vectors of step {i} are not finite: {a:?}"
             );
         }
     }
@@ -190,20 +210,23 @@ impl PpoTargets {
 impl SequenceBatch {
     /// Sequences `range` of this batch, as a batch of their own.
     pub(crate) fn sequences(&self, range: std::ops::Range<usize>) -> SequenceBatch {
-        let t = self.t;
-        // A field holding `width` values per sequence, cut to the range.
-        let cut = |v: &[f32], width: usize| v[range.start * width..range.end * width].to_vec();
-        let steps = range.start * t..range.end * t;
-        let per_sequence = |len: usize| len / self.b;
+        // A field of the same number of values per sequence (none, for the actions of the
+        // other head kind), cut to the range.
+        fn cut<T: Copy>(v: &[T], b: usize, range: &std::ops::Range<usize>) -> Vec<T> {
+            let width = v.len() / b;
+            v[range.start * width..range.end * width].to_vec()
+        }
+        let b = self.b;
         SequenceBatch {
             b: range.len(),
-            t,
-            demo_features: cut(&self.demo_features, per_sequence(self.demo_features.len())),
-            features: cut(&self.features, per_sequence(self.features.len())),
-            reset: self.reset[steps.clone()].to_vec(),
-            h0: cut(&self.h0, per_sequence(self.h0.len())),
-            actions: self.actions[steps].to_vec(),
-            mask: cut(&self.mask, t),
+            t: self.t,
+            demo_features: cut(&self.demo_features, b, &range),
+            features: cut(&self.features, b, &range),
+            reset: cut(&self.reset, b, &range),
+            h0: cut(&self.h0, b, &range),
+            actions: cut(&self.actions, b, &range),
+            action_vectors: cut(&self.action_vectors, b, &range),
+            mask: cut(&self.mask, b, &range),
         }
     }
 }

@@ -2,9 +2,8 @@
 
 /// How the network turns its final features `[c_t, h_t]` into an action distribution.
 ///
-/// The grid domains and Atari use a categorical head; MuJoCo's continuous `(dx, dy)` actions
-/// will need a Gaussian variant here, which the weights format already leaves room for (the
-/// head is stored as a tag plus its size).
+/// The grid domains and Atari use a categorical head; the point mazes' continuous `(dx, dy)`
+/// actions a diagonal Gaussian. The weights format stores the head as a tag plus its size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Head {
     /// Logits over `n_actions` discrete actions (5 on the grid domains, 18 on Atari).
@@ -12,25 +11,36 @@ pub enum Head {
         /// Number of discrete actions.
         n_actions: usize,
     },
+    /// A diagonal Gaussian over `dims` real components: the head computes the means, the
+    /// log standard deviations are parameters of their own, the same in every state (as in
+    /// OpenAI baselines' continuous PPO).
+    Gaussian {
+        /// Components of an action (2 on the point mazes).
+        dims: usize,
+    },
 }
 
 impl Head {
-    /// Width of the policy part of the head's output (logits for a categorical head).
+    /// Width of the policy part of the head's output: logits for a categorical head, means
+    /// for a Gaussian one.
     pub fn policy_outputs(&self) -> usize {
         match *self {
             Head::Categorical { n_actions } => n_actions,
+            Head::Gaussian { dims } => dims,
         }
     }
 
     pub(crate) fn tag(&self) -> u32 {
         match self {
             Head::Categorical { .. } => 0,
+            Head::Gaussian { .. } => 1,
         }
     }
 
     pub(crate) fn from_tag(tag: u32, size: usize) -> Option<Head> {
         match tag {
             0 => Some(Head::Categorical { n_actions: size }),
+            1 => Some(Head::Gaussian { dims: size }),
             _ => None,
         }
     }
@@ -68,7 +78,16 @@ impl PolicyConfig {
         }
     }
 
-    /// Number of discrete actions (the width of the logits).
+    /// [`PolicyConfig::categorical`]'s sizes with a Gaussian head over `dims` components.
+    pub fn gaussian(feature_dim: usize, dims: usize) -> Self {
+        PolicyConfig {
+            head: Head::Gaussian { dims },
+            ..PolicyConfig::categorical(feature_dim, 1)
+        }
+    }
+
+    /// Width of the head's policy outputs: the number of discrete actions (the logits) or
+    /// of an action's components (the means).
     pub fn n_actions(&self) -> usize {
         self.head.policy_outputs()
     }

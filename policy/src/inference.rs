@@ -11,8 +11,9 @@ use crate::{
 /// What one agent step returns for K environments.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepOutput {
-    /// Policy logits, K × A (row-major, one row per environment).
-    pub logits: Vec<f32>,
+    /// The head's policy outputs, K × A (row-major, one row per environment): logits, or a
+    /// Gaussian head's means (its log-std is [`Inference::log_std`]).
+    pub policy: Vec<f32>,
     /// Value estimates, K.
     pub values: Vec<f32>,
     /// The agent GRU state after this step, K × hidden: pass it back in at the next step
@@ -25,6 +26,8 @@ pub struct Inference {
     config: PolicyConfig,
     device: Device,
     net: Net,
+    /// Host copy of a Gaussian head's log-std, read at every step.
+    log_std: Option<Vec<f32>>,
 }
 
 impl Inference {
@@ -39,8 +42,13 @@ impl Inference {
         }
         let device = backend::device();
         let net = Net::from_values(config, network::init_values(config, seed), &device);
+        Inference::with_net(*config, device, net)
+    }
+
+    fn with_net(config: PolicyConfig, device: Device, net: Net) -> Self {
         Inference {
-            config: *config,
+            log_std: net.log_std.clone().map(network::to_vec),
+            config,
             device,
             net,
         }
@@ -52,11 +60,7 @@ impl Inference {
         let (config, values) = weights::decode_weights(bytes)?;
         let device = backend::device();
         let net = Net::from_values(&config, values, &device);
-        Ok(Inference {
-            config,
-            device,
-            net,
-        })
+        Ok(Inference::with_net(config, device, net))
     }
 
     /// Replaces the weights with newer ones of the same configuration; on error the engine
@@ -70,12 +74,19 @@ impl Inference {
             });
         }
         self.net = Net::from_values(&config, values, &self.device);
+        self.log_std = self.net.log_std.clone().map(network::to_vec);
         Ok(())
     }
 
     /// The network's configuration.
     pub fn config(&self) -> &PolicyConfig {
         &self.config
+    }
+
+    /// A Gaussian head's log standard deviations, one per component (`None` for a
+    /// categorical head).
+    pub fn log_std(&self) -> Option<&[f32]> {
+        self.log_std.as_deref()
     }
 
     /// Runs the demo GRU over `n` chunks. `chunk_features` is n × demo_len × F, chunk-major,
@@ -160,11 +171,11 @@ impl Inference {
         // One read-back for everything the actor needs.
         let all = network::to_vec(Tensor::cat(vec![head, h], 1));
         let width = a + 1 + hid;
-        out.logits.clear();
+        out.policy.clear();
         out.values.clear();
         out.h.clear();
         for row in all.chunks_exact(width) {
-            out.logits.extend_from_slice(&row[..a]);
+            out.policy.extend_from_slice(&row[..a]);
             out.values.push(row[a]);
             out.h.extend_from_slice(&row[a + 1..]);
         }

@@ -7,7 +7,8 @@
 //!
 //! Network: each embedding's features → dense 64 (ReLU) → a GRU of 128 over the demo chunk
 //! (h^g_0..h^g_m) and a separate GRU of 128 over the agent's own embeddings (h_t); Bahdanau
-//! attention of h_t over the h^g_i gives c_t; `[c_t, h_t]` → logits and value.
+//! attention of h_t over the h^g_i gives c_t; `[c_t, h_t]` → logits (or a Gaussian's means)
+//! and value.
 //!
 //! The backend is burn's flex CPU backend; feature `ndarray` selects ndarray instead.
 
@@ -21,7 +22,9 @@ mod backend;
 mod batch;
 mod categorical;
 mod config;
+mod distribution;
 mod error;
+mod gaussian;
 mod gru;
 // burn marks ndarray deprecated; it stays selectable for comparison, and the backend extension
 // names it in code generated where an item-level `allow` does not reach.
@@ -43,6 +46,12 @@ pub use batch::{
 pub use categorical::log_prob;
 pub use config::{Head, PolicyConfig};
 pub use error::PolicyError;
+pub use gaussian::gaussian_log_prob;
 pub use inference::{Inference, StepOutput};
 pub use train::Trainer;
+/// Under a Gaussian head an SL step counts as predicted (`TrainStats::sl_accuracy`) when the
+/// mean, clipped to the action box as the env clips, is this close to the demo's action in
+/// every component: a twentieth of the box's width.
+pub const SL_MATCH_TOLERANCE: f32 = 0.1;
+
 pub use weights::{CHECKPOINT_MAGIC, WEIGHTS_FORMAT_VERSION, WEIGHTS_MAGIC, decode_weights};

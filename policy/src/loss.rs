@@ -1,17 +1,10 @@
 //! The learner's objectives, over time-major rows of one batch.
 
-use burn::tensor::{Int, Tensor};
+use burn::tensor::Tensor;
 
 /// Mean of `x` over the real steps; `count` is the number of ones in `mask` (at least 1).
 fn masked_mean(x: Tensor<1>, mask: &Tensor<1>, count: f32) -> Tensor<1> {
     (x * mask.clone()).sum().div_scalar(count)
-}
-
-/// log π(a | …) of the taken actions, `[n]`, from log-probabilities `[n, A]` and actions
-/// `[n, 1]`.
-pub(crate) fn action_log_probs(log_probs: Tensor<2>, actions: Tensor<2, Int>) -> Tensor<1> {
-    let n = log_probs.dims()[0];
-    log_probs.gather(1, actions).reshape([n])
 }
 
 /// PPO's per-batch constants, time-major `[n]`.
@@ -35,10 +28,10 @@ pub(crate) struct PpoTerms {
 /// Eq. 2: PPO's clipped surrogate for the policy-gradient objective, in OpenAI baselines'
 /// ppo2 form: mean(max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε))) with ρ = π/π_old, the clipped value
 /// loss ½·mean(max((V − R)², (V_old + clip(V − V_old, −ε, ε) − R)²)), and the mean entropy.
-/// `log_pa` is log π(a_t | …) `[n]`, `log_probs` all log-probabilities `[n, A]`.
+/// `log_pa` is log π(a_t | …) `[n]`, `entropy` the entropy of π at each step `[n]`.
 pub(crate) fn ppo_loss(
     log_pa: Tensor<1>,
-    log_probs: Tensor<2>,
+    entropy: Tensor<1>,
     values: Tensor<1>,
     inputs: &PpoInputs,
     clip: f32,
@@ -64,12 +57,7 @@ pub(crate) fn ppo_loss(
     let err_clipped = (value_clipped - returns.clone()).square();
     let value = masked_mean(err.max_pair(err_clipped), mask, *count).mul_scalar(0.5);
 
-    let n = log_probs.dims()[0];
-    let entropy_per_step = (log_probs.clone().exp() * log_probs)
-        .sum_dim(1)
-        .reshape([n])
-        .neg();
-    let entropy = masked_mean(entropy_per_step, mask, *count);
+    let entropy = masked_mean(entropy, mask, *count);
     PpoTerms {
         policy,
         value,

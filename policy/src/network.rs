@@ -6,7 +6,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    PolicyConfig, attention::bahdanau, attention_kernel::ChunkIndex, gru::Gru, gru_kernel::Resets,
+    Head, PolicyConfig, attention::bahdanau, attention_kernel::ChunkIndex, gru::Gru,
+    gru_kernel::Resets,
 };
 
 /// Scale of the policy logits' initial weights: near-uniform initial action distribution,
@@ -43,6 +44,8 @@ pub(crate) struct Net {
     /// `[c_t, h_t]` → policy logits and value in one product, `[2H, A + 1]`; the value is the
     /// last column.
     pub head: Linear,
+    /// A Gaussian head's log standard deviations `[1, D]`; `None` for a categorical head.
+    pub log_std: Option<Tensor<2>>,
 }
 
 /// How a parameter tensor is initialised.
@@ -65,7 +68,7 @@ enum Init {
 fn specs(c: &PolicyConfig) -> Vec<(&'static str, [usize; 2], Init)> {
     let (f, e, h, a) = (c.feature_dim, c.embed, c.hidden, c.n_actions());
     let x = |block| Init::Xavier { block, scale: 1.0 };
-    vec![
+    let mut specs = vec![
         ("embed.w", [f, e], x(e)),
         ("embed.b", [1, e], Init::Zeros),
         ("demo_gru.wx", [e, 3 * h], x(h)),
@@ -82,7 +85,12 @@ fn specs(c: &PolicyConfig) -> Vec<(&'static str, [usize; 2], Init)> {
         ("att.v", [h, 1], x(1)),
         ("head.w", [2 * h, a + 1], Init::Head { n_policy: a }),
         ("head.b", [1, a + 1], Init::Zeros),
-    ]
+    ];
+    if let Head::Gaussian { dims } = c.head {
+        // σ = 1 at first, as baselines starts its continuous policies.
+        specs.push(("head.log_std", [1, dims], Init::Zeros));
+    }
+    specs
 }
 
 /// The shapes of all parameters in storage order.
@@ -135,8 +143,11 @@ pub(crate) struct DemoEncoding {
 
 impl Net {
     /// Builds the network from tensors in storage order.
+    /// `t` holds 16 tensors for a categorical head, 17 (the log standard deviations last)
+    /// for a Gaussian one.
     pub fn from_tensors(mut t: Vec<Tensor<2>>) -> Net {
-        assert_eq!(t.len(), 16, "parameter count");
+        assert!(t.len() == 16 || t.len() == 17, "parameter count");
+        let log_std = (t.len() == 17).then(|| t.pop().expect("counted"));
         let mut next = {
             t.reverse();
             move || t.pop().expect("parameter count checked")
@@ -170,6 +181,7 @@ impl Net {
             att_query,
             att_v,
             head,
+            log_std,
         }
     }
 
@@ -187,6 +199,7 @@ impl Net {
             self.head.w.clone(),
             self.head.b.clone(),
         ]);
+        v.extend(self.log_std.clone());
         v
     }
 

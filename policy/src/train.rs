@@ -2,7 +2,7 @@
 
 use std::collections::HashMap;
 
-use burn::tensor::{Device, Int, Tensor, TensorData, activation::log_softmax};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use crate::{
     Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, SilHyper,
@@ -126,7 +126,7 @@ impl Trainer {
         let c = self.config;
         let count = |b: &SequenceBatch| b.mask.iter().sum::<f32>().max(1.0);
         let ppo = ppo.map(|(batch, targets)| {
-            batch.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+            batch.check(&c);
             targets.check(batch.b * batch.t);
             let padded_zero: Vec<f32> = targets
                 .advantages
@@ -155,7 +155,7 @@ impl Trainer {
             .map_or(Vec::new(), |(b, _)| shard_ranges(b.b, self.shards));
         let sl_ranges = sl.map_or(Vec::new(), |b| shard_ranges(b.b, self.shards));
         let sil_ranges = sil.map_or(Vec::new(), |(b, t)| {
-            b.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+            b.check(&c);
             t.check(b.b * b.t);
             shard_ranges(b.b, self.shards)
         });
@@ -235,8 +235,8 @@ impl Trainer {
         stats
     }
 
-    /// Logits (B × T × A) and values (B × T) for a batch, batch-major, without a gradient
-    /// step.
+    /// The head's policy outputs (B × T × A: logits, or a Gaussian's means) and values
+    /// (B × T) for a batch, batch-major, without a gradient step.
     ///
     /// # Panics
     /// As [`Trainer::step`], for a malformed batch.
@@ -254,6 +254,11 @@ impl Trainer {
             values[i] = out[a];
         }
         (logits, values)
+    }
+
+    /// A Gaussian head's log standard deviations (`None` for a categorical head).
+    pub fn log_std(&self) -> Option<Vec<f32>> {
+        self.net.log_std.clone().map(network::to_vec)
     }
 
     /// Weights for the actors, read by [`crate::Inference::from_weights`] and

@@ -57,6 +57,7 @@ fn random_batch(c: &PolicyConfig, b: usize, t: usize, seed: u64) -> SequenceBatc
         actions: (0..b * t)
             .map(|_| rng.random_range(0..c.n_actions() as u32))
             .collect(),
+        action_vectors: Vec::new(),
         mask,
     }
 }
@@ -109,7 +110,7 @@ fn replay(inf: &Inference, batch: &SequenceBatch) -> (Vec<f32>, Vec<f32>) {
         inf.step_into(&demo, &h, &x, b, &mut out);
         for seq in 0..b {
             let i = seq * t + step;
-            logits[i * a..(i + 1) * a].copy_from_slice(&out.logits[seq * a..(seq + 1) * a]);
+            logits[i * a..(i + 1) * a].copy_from_slice(&out.policy[seq * a..(seq + 1) * a]);
             values[i] = out.values[seq];
         }
         h.clone_from(&out.h);
@@ -185,6 +186,7 @@ fn a_reset_in_the_middle_of_a_sequence_restarts_the_agent_state() {
         reset: vec![true, false, false, false],
         h0: vec![0.0; c.hidden],
         actions: batch.actions[4..].to_vec(),
+        action_vectors: Vec::new(),
         mask: vec![1.0; 4],
     };
     let (fresh, _) = trainer.evaluate(&tail);
@@ -823,6 +825,7 @@ fn ppo_raises_the_probability_of_the_advantageous_action() {
         reset: vec![true; b],
         h0: vec![0.0; b * c.hidden],
         actions,
+        action_vectors: Vec::new(),
         mask: vec![1.0; b],
     };
     let probe = batch(vec![0; b]);
@@ -872,4 +875,180 @@ fn ppo_raises_the_probability_of_the_advantageous_action() {
     }
     let after = prob_good(&t);
     assert!(after > 0.6, "π(good) went from {before} to {after}");
+}
+
+fn gaussian_config() -> PolicyConfig {
+    PolicyConfig::gaussian(3, 2)
+}
+
+/// [`random_batch`] with continuous actions of `c`'s Gaussian head instead of indices, some
+/// of them outside [−1, 1] as a sampled action can be.
+fn random_continuous_batch(c: &PolicyConfig, b: usize, t: usize, seed: u64) -> SequenceBatch {
+    let mut batch = random_batch(c, b, t, seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 1000);
+    batch.actions.clear();
+    batch.action_vectors = uniform(&mut rng, b * t * c.n_actions(), 1.5);
+    batch
+}
+
+/// −mean log π(a) over the real steps by the host density, from the trainer's own means.
+fn gaussian_nll(t: &Trainer, batch: &SequenceBatch) -> f32 {
+    let d = t.config().n_actions();
+    let (means, _) = t.evaluate(batch);
+    let log_std = t.log_std().expect("a Gaussian head");
+    let (mut nll, mut n) = (0.0f32, 0.0f32);
+    for i in 0..batch.b * batch.t {
+        if batch.mask[i] != 0.0 {
+            let (m, a) = (
+                &means[i * d..(i + 1) * d],
+                &batch.action_vectors[i * d..(i + 1) * d],
+            );
+            nll -= policy::gaussian_log_prob(m, &log_std, a);
+            n += 1.0;
+        }
+    }
+    nll / n
+}
+
+#[test]
+fn a_gaussian_policy_is_the_same_for_actor_and_learner() {
+    let c = gaussian_config();
+    let mut trainer = Trainer::new(
+        &c,
+        11,
+        PpoHyper {
+            lr: 1e-2,
+            ..PpoHyper::default()
+        },
+    );
+    assert_eq!(trainer.log_std(), Some(vec![0.0, 0.0]), "σ = 1 at first");
+    let batch = random_continuous_batch(&c, 6, 9, 1);
+    for i in 0..3 {
+        trainer.step(
+            Some((&batch, &random_targets(54, i))),
+            Some(&random_continuous_batch(&c, 4, 5, 100 + i)),
+            1.0,
+        );
+    }
+    let log_std = trainer.log_std().unwrap();
+    assert!(
+        log_std.iter().all(|s| *s != 0.0),
+        "log-std is learned: {log_std:?}"
+    );
+    let weights = trainer.weights();
+    let inf = Inference::from_weights(&weights).expect("weights load");
+    assert_eq!(inf.config(), &c);
+    assert_eq!(inf.log_std(), Some(log_std.as_slice()));
+    let (means, values) = trainer.evaluate(&batch);
+    let (actor_means, actor_values) = replay(&inf, &batch);
+    assert_close(&actor_means, &means, 1e-4, "means");
+    assert_close(&actor_values, &values, 1e-4, "values");
+    // A categorical engine refuses Gaussian weights, and the checkpoint keeps the log-std.
+    let mut categorical = Inference::new(&PolicyConfig::categorical(3, 2), 1);
+    assert!(matches!(
+        categorical.load_weights(&weights),
+        Err(PolicyError::ConfigMismatch { .. })
+    ));
+    let restored = Trainer::from_checkpoint(&trainer.checkpoint()).unwrap();
+    assert_eq!(restored.log_std(), Some(log_std));
+    assert_eq!(restored.weights(), weights);
+}
+
+#[test]
+fn gaussian_losses_follow_the_normal_density() {
+    let c = gaussian_config();
+    let mut t = Trainer::new(&c, 8, PpoHyper::default());
+    let batch = random_continuous_batch(&c, 4, 5, 30);
+    let expected = gaussian_nll(&t, &batch);
+    // Garbage on the padding changes nothing.
+    let mut garbage = batch.clone();
+    for i in 0..batch.b * batch.t {
+        if batch.mask[i] == 0.0 {
+            garbage.action_vectors[i * 2..i * 2 + 2].copy_from_slice(&[f32::NAN, 1e9]);
+        }
+    }
+    let mut twin = Trainer::new(&c, 8, PpoHyper::default());
+    let stats = t.step(None, Some(&batch), 1.0);
+    assert_eq!(twin.step(None, Some(&garbage), 1.0), stats);
+    assert!(
+        (stats.sl_loss - expected).abs() < 1e-4,
+        "{} vs {expected}",
+        stats.sl_loss
+    );
+    // Actions up to 1.5 away from means near 0: few within 0.1 in both components.
+    assert!((0.0..0.2).contains(&stats.sl_accuracy), "{stats:?}");
+    // The entropy of N(μ, I) in two dimensions, 1 + ln 2π, whatever the means.
+    let fresh = Trainer::new(&c, 9, PpoHyper::default()).step(
+        Some((&batch, &random_targets(20, 3))),
+        None,
+        0.0,
+    );
+    let two_d = 1.0 + (2.0 * std::f32::consts::PI).ln();
+    assert!((fresh.entropy - two_d).abs() < 1e-4, "{}", fresh.entropy);
+}
+
+#[test]
+fn ppo_moves_the_gaussian_towards_the_advantageous_actions() {
+    let c = gaussian_config();
+    let mut t = Trainer::new(
+        &c,
+        6,
+        PpoHyper {
+            lr: 3e-3,
+            ..PpoHyper::default()
+        },
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let (b, l, f) = (64, c.demo_len, c.feature_dim);
+    let batch = |action_vectors: Vec<f32>| SequenceBatch {
+        b,
+        t: 1,
+        demo_features: vec![0.0; b * l * f],
+        features: vec![0.5; b * f],
+        reset: vec![true; b],
+        h0: vec![0.0; b * c.hidden],
+        actions: Vec::new(),
+        action_vectors,
+        mask: vec![1.0; b],
+    };
+    let probe = batch(vec![0.0; 2 * b]);
+    let mean = |t: &Trainer| t.evaluate(&probe).0[..2].to_vec();
+    let before = mean(&t);
+    assert!(before.iter().all(|m| m.abs() < 0.05), "{before:?}");
+    // Moving right pays, moving left costs; the vertical component does not matter.
+    for _ in 0..60 {
+        let (outputs, values) = t.evaluate(&probe);
+        let m = &outputs[..2];
+        let log_std = t.log_std().unwrap();
+        let mut actions = Vec::with_capacity(2 * b);
+        let mut old_log_probs = Vec::with_capacity(b);
+        for _ in 0..b {
+            let a: Vec<f32> = (0..2)
+                .map(|d| {
+                    let (u1, u2) = (rng.random::<f32>().max(1e-9), rng.random::<f32>());
+                    let z = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos();
+                    m[d] + log_std[d].exp() * z
+                })
+                .collect();
+            old_log_probs.push(policy::gaussian_log_prob(m, &log_std, &a));
+            actions.extend(a);
+        }
+        let pays: Vec<f32> = actions
+            .chunks(2)
+            .map(|a| if a[0] > 0.0 { 1.0 } else { -1.0 })
+            .collect();
+        let targets = PpoTargets {
+            old_log_probs,
+            advantages: pays.clone(),
+            returns: pays,
+            old_values: values.clone(),
+            behaviour_weights: Vec::new(),
+        };
+        t.step(Some((&batch(actions), &targets)), None, 0.0);
+    }
+    let after = mean(&t);
+    assert!(
+        after[0] > before[0] + 0.3 && after[0] > 3.0 * after[1].abs(),
+        "mean {before:?} → {after:?}"
+    );
 }

@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 /// The longest episode accepted (Atari's 4,500-step limit with room to spare).
 pub const MAX_EPISODE_STEPS: usize = 100_000;
 
+/// Components of a continuous action: (dx, dy) on the point mazes.
+pub const CONTINUOUS_DIMS: usize = 2;
+
 /// An action: a discrete index (grid domains, Atari) or a continuous (dx, dy) (MuJoCo).
 ///
 /// In JSON an action is written as people write it, `3` or `[0.5, -0.1]`; in binary
@@ -13,20 +16,20 @@ pub const MAX_EPISODE_STEPS: usize = 100_000;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Action {
     Discrete(u32),
-    Continuous([f32; 2]),
+    Continuous([f32; CONTINUOUS_DIMS]),
 }
 
 #[derive(Serialize, Deserialize)]
 enum TaggedAction {
     Discrete(u32),
-    Continuous([f32; 2]),
+    Continuous([f32; CONTINUOUS_DIMS]),
 }
 
 #[derive(Serialize, Deserialize)]
 #[serde(untagged)]
 enum PlainAction {
     Discrete(u32),
-    Continuous([f32; 2]),
+    Continuous([f32; CONTINUOUS_DIMS]),
 }
 
 impl Serialize for Action {

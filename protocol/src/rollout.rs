@@ -22,7 +22,9 @@ pub struct RolloutSegment {
     pub chunk: Vec<u16>,
     /// Per step: the GRU state was zeroed before this step.
     pub reset: Vec<bool>,
-    pub actions: Vec<u32>,
+    /// Per step: the action as the policy sampled it (a continuous one before the env
+    /// clips it, since its log-probability is of the sample).
+    pub actions: Vec<crate::Action>,
     /// log π_behaviour(a_t | …).
     pub log_probs: Vec<f32>,
     pub values: Vec<f32>,

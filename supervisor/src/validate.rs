@@ -54,11 +54,12 @@ fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
     Ok(text)
 }
 
-/// Makes the env as every actor and the learner will, which reads and parses its map.
+/// Checks the env as every actor and the learner will make it: its name, its map (read and
+/// parsed) and its warm-up. Whether the actor is built with the env's simulator the actor
+/// says itself, in its first line.
 fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
     let env = &config.env;
-    envs::make_env(&env.name, env.map.as_deref(), env.warmup).map_err(SupervisorError::Env)?;
-    Ok(())
+    envs::check_env(&env.name, env.map.as_deref(), env.warmup).map_err(SupervisorError::Env)
 }
 
 fn check_binaries(bin_dir: &Path) -> Result<(), SupervisorError> {
@@ -139,7 +140,12 @@ mod tests {
     #[test]
     fn the_project_configs_read_back_as_themselves() {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-        for file in ["key_door_treasure.toml", "toy_montezuma.toml"] {
+        for file in [
+            "key_door_treasure.toml",
+            "toy_montezuma.toml",
+            "point_maze_a.toml",
+            "point_maze_b.toml",
+        ] {
             let config = ExperimentConfig::load(&configs.join(file)).unwrap();
             let text = config_text(&config).unwrap();
             assert_eq!(ExperimentConfig::parse(&text).unwrap(), config, "{file}");

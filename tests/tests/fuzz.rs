@@ -368,6 +368,7 @@ const ROLLOUT_LAYOUT: Layout = Layout {
     feature_dim: 3,
     demo_len: 2,
     hidden: 4,
+    head: policy::Head::Categorical { n_actions: 5 },
 };
 
 /// A segment of `n` steps that fits [`ROLLOUT_LAYOUT`], its episode ending at the last one.
@@ -384,7 +385,7 @@ fn segment(n: usize) -> RolloutSegment {
         embeddings: vec![e(&[1, 2, 0]); n],
         chunk: vec![0; n],
         reset: vec![false; n],
-        actions: vec![2; n],
+        actions: vec![protocol::Action::Discrete(2); n],
         log_probs: vec![-1.0; n],
         values: vec![0.5; n],
         rewards: vec![1.0; n],

@@ -4,7 +4,7 @@
 
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::persist;
-use envs::make_env;
+use envs::make_domain;
 use envs::render;
 use experiment::config::ExperimentConfig;
 use image::RgbImage;
@@ -32,13 +32,8 @@ pub struct Coverage {
 /// or not); an error names a point the run never reached.
 pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, Error> {
     let config = ExperimentConfig::load(&run_dir.join(CONFIG_FILE))?;
-    let mut env = make_env(
-        &config.env.name,
-        config.env.map.as_deref(),
-        config.env.warmup,
-    )?;
-    // The objects drawn are those of an episode's start.
-    env.reset(0);
+    // A new domain stands at its map's start: the objects drawn are those of an episode's.
+    let env = make_domain(&config.env.name, config.env.map.as_deref())?;
     let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX).map_err(|source| {
         Error::EpisodeLog {
             run_dir: run_dir.to_owned(),

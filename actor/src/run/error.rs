@@ -35,8 +35,14 @@ pub enum ActorError {
         found: usize,
         env: String,
     },
-    #[error("env {env} has continuous actions; this actor drives discrete ones")]
-    ContinuousActions { env: String },
+    #[error(
+        "the learner's policy has a {head:?} head but env {env} takes {space:?}: start the learner with the same config"
+    )]
+    HeadMismatch {
+        head: policy::Head,
+        space: envs::ActionSpace,
+        env: String,
+    },
     #[error(
         "no weights{} from the learner within {timeout:?}: is dtsil-learner running for this run?",
         version.map_or(String::new(), |v| format!(" of version {v}"))

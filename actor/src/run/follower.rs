@@ -1,25 +1,8 @@
 //! Following a demonstration (§3.4, §4.1): the imitation reward of Eq. 1, the soft-order
 //! index u, and the chunks of m + 1 embeddings the policy sees.
 
+pub use experiment::config::RewardShaping;
 use protocol::Embedding;
-
-/// f(·) of Eq. 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RewardShaping {
-    /// f(r) = 2·clip(r, −1, 1), the grid domains and Atari.
-    Clip2,
-    /// f(r) = r, MuJoCo.
-    Identity,
-}
-
-impl RewardShaping {
-    pub fn apply(self, r: f32) -> f32 {
-        match self {
-            RewardShaping::Clip2 => 2.0 * r.clamp(-1.0, 1.0),
-            RewardShaping::Identity => r,
-        }
-    }
-}
 
 /// The constants of Eq. 1 and §4.1.
 #[derive(Debug, Clone, Copy)]

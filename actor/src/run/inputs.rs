@@ -1,10 +1,13 @@
 //! The K envs' inputs laid out for one batched forward pass, and actions drawn from its
-//! logits.
+//! policy outputs (softmax over logits, or a diagonal Gaussian).
 
-use super::slot::Slot;
+use super::slot::{Mode, Slot};
+use envs::ActionSpace;
 use policy::Inference;
+use protocol::{Action, CONTINUOUS_DIMS};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 /// Encodes, in one batched call, every slot whose chunk changed.
 pub fn encode_pending(inference: &Inference, slots: &mut [Slot], feature_dim: usize) {
@@ -48,7 +51,7 @@ impl BatchInputs {
     }
 
     /// Lays the slots' inputs out and runs the policy on them (chunks that changed are
-    /// encoded first): `out` then holds every env's logits, value and next GRU state.
+    /// encoded first): `out` then holds every env's policy outputs, value and next GRU state.
     pub fn forward(&mut self, inference: &Inference, slots: &mut [Slot], feature_dim: usize) {
         encode_pending(inference, slots, feature_dim);
         let hidden = slots[0].h.len();
@@ -69,6 +72,51 @@ impl BatchInputs {
         }
         inference.step_into(&self.demo, &self.h, &self.x, slots.len(), &mut self.out);
     }
+}
+
+/// An env's next action and its log-probability under the policy: drawn from the policy's
+/// `outputs` for that env (logits, or means beside `log_std`) in [`Mode::Policy`]; uniform
+/// over the action space, log-probability 0, in [`Mode::Random`] (after a completed
+/// demonstration, §3.4).
+pub fn draw_action(
+    space: ActionSpace,
+    mode: Mode,
+    outputs: &[f32],
+    log_std: Option<&[f32]>,
+    rng: &mut ChaCha8Rng,
+) -> (Action, f32) {
+    match (mode, space) {
+        (Mode::Policy, ActionSpace::Discrete { .. }) => {
+            let (a, lp) = sample_categorical(outputs, rng);
+            (Action::Discrete(a), lp)
+        }
+        (Mode::Policy, ActionSpace::Continuous { .. }) => {
+            let log_std = log_std.expect("the actor checked that its policy is Gaussian");
+            let (a, lp) = sample_gaussian(outputs, log_std, rng);
+            (Action::Continuous(a), lp)
+        }
+        (Mode::Random, ActionSpace::Discrete { n }) => {
+            (Action::Discrete(rng.random_range(0..n)), 0.0)
+        }
+        (Mode::Random, ActionSpace::Continuous { low, high }) => (
+            Action::Continuous(std::array::from_fn(|_| rng.random_range(low..=high))),
+            0.0,
+        ),
+    }
+}
+
+/// Draws a = μ + σ·ε, ε ~ N(0, I); returns it (unclipped: the env clips) with its
+/// log-probability.
+pub fn sample_gaussian(
+    mean: &[f32],
+    log_std: &[f32],
+    rng: &mut ChaCha8Rng,
+) -> ([f32; CONTINUOUS_DIMS], f32) {
+    let action: [f32; CONTINUOUS_DIMS] = std::array::from_fn(|d| {
+        let eps: f32 = StandardNormal.sample(rng);
+        mean[d] + log_std[d].exp() * eps
+    });
+    (action, policy::gaussian_log_prob(mean, log_std, &action))
 }
 
 /// Draws an action from softmax(logits); returns it with its log-probability.
@@ -106,5 +154,57 @@ mod tests {
         }
         assert_eq!(counts[2], 0);
         assert!((9_500..10_500).contains(&counts[0]), "{counts:?}");
+    }
+
+    #[test]
+    fn gaussian_sampling_has_the_policys_mean_and_spread() {
+        let (mean, log_std) = ([0.5f32, -0.25], [0.0f32, 2f32.ln()]);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let n = 40_000;
+        let (mut sum, mut sq) = ([0.0f64; 2], [0.0f64; 2]);
+        for _ in 0..n {
+            let (a, lp) = sample_gaussian(&mean, &log_std, &mut rng);
+            assert_eq!(lp, policy::gaussian_log_prob(&mean, &log_std, &a));
+            for d in 0..2 {
+                sum[d] += f64::from(a[d]);
+                sq[d] += f64::from(a[d]) * f64::from(a[d]);
+            }
+        }
+        for d in 0..2 {
+            let m = sum[d] / n as f64;
+            let sd = (sq[d] / n as f64 - m * m).sqrt();
+            assert!((m - f64::from(mean[d])).abs() < 0.03, "mean {d}: {m}");
+            let expected = f64::from(log_std[d].exp());
+            assert!((sd - expected).abs() < 0.03 * expected, "sd {d}: {sd}");
+        }
+    }
+
+    #[test]
+    fn random_actions_cover_the_action_space() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let space = ActionSpace::Continuous {
+            low: -1.0,
+            high: 1.0,
+        };
+        let draws: Vec<[f32; 2]> = (0..2_000)
+            .map(
+                |_| match draw_action(space, Mode::Random, &[], None, &mut rng) {
+                    (Action::Continuous(a), 0.0) => a,
+                    other => panic!("{other:?}"),
+                },
+            )
+            .collect();
+        assert!(draws.iter().flatten().all(|v| (-1.0..=1.0).contains(v)));
+        for d in 0..2 {
+            assert!(draws.iter().any(|a| a[d] > 0.9) && draws.iter().any(|a| a[d] < -0.9));
+        }
+        let (a, lp) = draw_action(
+            ActionSpace::Discrete { n: 5 },
+            Mode::Random,
+            &[],
+            None,
+            &mut rng,
+        );
+        assert!(matches!(a, Action::Discrete(0..5)) && lp == 0.0);
     }
 }

@@ -7,8 +7,8 @@
 //! [`Actor::stop`]; a round is `rollout_len` calls of [`Actor::step`].
 
 use super::error::ActorError;
-use super::follower::{FollowRules, RewardShaping};
-use super::inputs::{BatchInputs, sample_categorical};
+use super::follower::FollowRules;
+use super::inputs::{BatchInputs, draw_action};
 use super::link::{BufferLink, DemoReply, Flow};
 use super::outbox::Outbox;
 use super::slot::{Mode, Slot};
@@ -18,7 +18,7 @@ use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::Inference;
 use protocol::ipc::{Endpoint, RolloutSender, WeightsSubscriber};
-use protocol::{Action, EpisodeHeader, IpcError, Rollout, RunId};
+use protocol::{EpisodeHeader, IpcError, Rollout, RunId};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
@@ -80,7 +80,7 @@ pub struct Actor<'a> {
     rules: FollowRules,
     imitates: bool,
     feature_dim: usize,
-    n_actions: u32,
+    action_space: ActionSpace,
     round: u64,
     env_steps: u64,
     started: Instant,
@@ -120,7 +120,7 @@ impl<'a> Actor<'a> {
             delta_t: config.dtsil.delta_t,
             m: config.dtsil.demo_len,
             imitation_reward: config.dtsil.imitation_reward,
-            shaping: RewardShaping::Clip2,
+            shaping: config.dtsil.reward_shaping,
         };
 
         let k = config.actors.envs;
@@ -155,14 +155,23 @@ impl<'a> Actor<'a> {
                 env: config.env.name.clone(),
             });
         }
-        let n_actions = match slots[0].env.action_space() {
-            ActionSpace::Discrete { n } => n,
-            ActionSpace::Continuous { .. } => {
-                return Err(ActorError::ContinuousActions {
-                    env: config.env.name.clone(),
-                });
+        let action_space = slots[0].env.action_space();
+        let fits = match (action_space, policy_config.head) {
+            (ActionSpace::Discrete { n }, policy::Head::Categorical { n_actions }) => {
+                n as usize == n_actions
             }
+            (ActionSpace::Continuous { .. }, policy::Head::Gaussian { dims }) => {
+                dims == protocol::CONTINUOUS_DIMS
+            }
+            _ => false,
         };
+        if !fits {
+            return Err(ActorError::HeadMismatch {
+                head: policy_config.head,
+                space: action_space,
+                env: config.env.name.clone(),
+            });
+        }
         let mut actor = Actor {
             endpoint,
             config,
@@ -181,7 +190,7 @@ impl<'a> Actor<'a> {
             rules,
             imitates: config.run.algo.imitates(),
             feature_dim,
-            n_actions,
+            action_space,
             round: 0,
             env_steps: 0,
             started: Instant::now(),
@@ -225,28 +234,27 @@ impl<'a> Actor<'a> {
     /// extended; a finished episode goes to the buffer and the next one begins.
     pub fn step(&mut self) -> Result<Flow, ActorError> {
         let episode_round = self.config.run.sync.then_some(self.round);
-        let (feature_dim, n_actions) = (self.feature_dim, self.n_actions as usize);
-        self.inputs
-            .forward(&self.policy.inference, &mut self.slots, feature_dim);
+        let feature_dim = self.feature_dim;
+        let inference = &self.policy.inference;
+        let width = inference.config().n_actions();
+        self.inputs.forward(inference, &mut self.slots, feature_dim);
         for i in 0..self.slots.len() {
             let slot = &mut self.slots[i];
             let out = &self.inputs.out;
-            let logits = &out.logits[i * n_actions..(i + 1) * n_actions];
-            let (action, log_prob) = match slot.mode {
-                Mode::Policy => sample_categorical(logits, &mut slot.rng),
-                Mode::Random => (slot.rng.random_range(0..self.n_actions), 0.0),
-            };
+            let (action, log_prob) = draw_action(
+                self.action_space,
+                slot.mode,
+                &out.policy[i * width..(i + 1) * width],
+                self.policy.inference.log_std(),
+                &mut slot.rng,
+            );
             let embedding = slot.env.embedding();
             let transition = slot
                 .env
-                .step(Action::Discrete(action))
+                .step(action)
                 .map_err(|source| ActorError::Step { env: i, source })?;
             self.env_steps += 1;
-            slot.record_step(
-                Action::Discrete(action),
-                transition.reward,
-                transition.embedding,
-            );
+            slot.record_step(action, transition.reward, transition.embedding);
             if slot.mode == Mode::Policy {
                 let chunk = slot.chunk_index();
                 let followed = slot

@@ -19,7 +19,7 @@ pub use maze::{Colour, Maze, MazeCell, Params, parse};
 
 use crate::map::{MapError, MapSource};
 use crate::render::{Canvas, ObjectKind, Tile};
-use crate::{ActionSpace, Env, StepError, Transition};
+use crate::{ActionSpace, Domain, Env, StepError, Transition};
 use protocol::{Action, Embedding};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -304,7 +304,7 @@ pub fn distance_to_square(p: [f64; 2], [x0, y0, x1, y1]: [f64; 4]) -> f64 {
     dx.hypot(dy)
 }
 
-impl<M: Motion> Env for PointMaze<M> {
+impl<M: Motion> Domain for PointMaze<M> {
     fn name(&self) -> &'static str {
         NAME
     }
@@ -349,6 +349,12 @@ impl<M: Motion> Env for PointMaze<M> {
         self.maze.params.limit
     }
 
+    fn canvas(&self) -> &dyn Canvas {
+        self
+    }
+}
+
+impl<M: Motion> Env for PointMaze<M> {
     /// No random actions: this domain's stochasticity is the start noise (Table 3).
     fn warmup(&self) -> usize {
         0
@@ -414,10 +420,6 @@ impl<M: Motion> Env for PointMaze<M> {
 
     fn fix_start(&mut self, position: [f64; 2]) -> Result<(), String> {
         self.fix_start_at(position)
-    }
-
-    fn canvas(&self) -> &dyn Canvas {
-        self
     }
 }
 

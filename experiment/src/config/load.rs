@@ -156,6 +156,17 @@ mod tests {
                     assert_eq!(c.dtsil.delta_t, 4);
                     assert_eq!(c.buffer.satisfactory_return, 11_600.0);
                 }
+                if path.ends_with("point_maze_b.toml") {
+                    // Table 2: lr 1e-4, Δt 8, β 0, satisfactory 12; §4.1: f(r) = r.
+                    assert_eq!(c.env.name, "point-maze");
+                    assert_eq!((c.ppo.lr, c.dtsil.delta_t), (1e-4, 8));
+                    assert_eq!((c.dtsil.sl_beta_start, c.dtsil.sl_beta_end), (0.0, 0.0));
+                    assert_eq!(c.buffer.satisfactory_return, 12.0);
+                    assert_eq!(
+                        c.dtsil.reward_shaping,
+                        crate::config::RewardShaping::Identity
+                    );
+                }
                 seen += 1;
             }
         }

@@ -73,13 +73,15 @@ impl ExperimentConfig {
                 self.ppo.behaviour_weight_cap
             ));
         }
-        let sil = [
+        let weights = [
+            ("dtsil.sl_beta_start", self.dtsil.sl_beta_start),
+            ("dtsil.sl_beta_end", self.dtsil.sl_beta_end),
             ("sil.value_coef", self.sil.value_coef),
             ("sil.alpha", self.sil.alpha),
             ("sil.beta", self.sil.beta),
             ("sil.max_advantage", self.sil.max_advantage),
         ];
-        for (key, value) in sil {
+        for (key, value) in weights {
             if !(value >= 0.0 && value.is_finite()) {
                 return Err(format!(
                     "{key} = {value} is out of range: use a number of at least 0"

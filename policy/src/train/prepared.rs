@@ -2,7 +2,12 @@
 //! and the per-step targets laid out time-major.
 
 use super::*;
-use crate::{attention_kernel::ChunkIndex, gru_kernel::Resets};
+use crate::{
+    Head, SL_MATCH_TOLERANCE,
+    attention_kernel::ChunkIndex,
+    distribution::{ActionInputs, Distribution},
+    gru_kernel::Resets,
+};
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
 /// encoded once.
@@ -17,10 +22,13 @@ pub(super) struct Prepared {
     pub(super) demo: DemoEncoding,
     /// The chunk in force at each row.
     pub(super) chunks: ChunkIndex,
-    /// `[n, 1]`; padding rows hold action 0.
-    pub(super) actions: Tensor<2, Int>,
-    /// Host copy of `actions`, time-major.
+    /// The taken actions; padding rows hold action 0 (or a zero vector).
+    pub(super) actions: ActionInputs,
+    /// Host copy of the discrete actions, time-major (empty under a Gaussian head).
     pub(super) actions_host: Vec<u32>,
+    /// Host copy of the continuous actions, time-major `[n, D]` (empty under a categorical
+    /// head).
+    pub(super) action_vectors_host: Vec<f32>,
     pub(super) mask: Tensor<1>,
     pub(super) mask_host: Vec<f32>,
     pub(super) count: f32,
@@ -56,8 +64,8 @@ pub(super) fn tensor2(v: Vec<f32>, shape: [usize; 2], device: &Device) -> Tensor
 
 /// The network's output for a prepared batch, split into its parts.
 pub(super) struct Output {
-    /// `[n, A]`.
-    pub(super) log_probs: Tensor<2>,
+    /// π at every row.
+    pub(super) policy: Distribution,
     /// `[n]`.
     pub(super) values: Tensor<1>,
     /// `[n, A + 1]`, logits then value.
@@ -70,7 +78,7 @@ pub(super) fn prepare(
     batch: &SequenceBatch,
     device: &Device,
 ) -> Prepared {
-    batch.check(c.demo_len, c.feature_dim, c.hidden, c.n_actions());
+    batch.check(c);
     let (b, t, l, f) = (batch.b, batch.t, c.demo_len, c.feature_dim);
     let chunk = l * f;
 
@@ -114,13 +122,38 @@ pub(super) fn prepare(
     let keep = Resets::new(keep);
 
     let mask_host = time_major(&batch.mask, b, t, 1);
-    let actions_host: Vec<u32> = time_major(&batch.actions, b, t, 1)
-        .into_iter()
-        .zip(&mask_host)
-        .map(|(a, &m)| if m == 0.0 { 0 } else { a })
-        .collect();
-    let actions_i: Vec<i32> = actions_host.iter().map(|&a| a as i32).collect();
+    let actions_host: Vec<u32> = if batch.actions.is_empty() {
+        Vec::new()
+    } else {
+        time_major(&batch.actions, b, t, 1)
+            .into_iter()
+            .zip(&mask_host)
+            .map(|(a, &m)| if m == 0.0 { 0 } else { a })
+            .collect()
+    };
     let count = mask_host.iter().sum::<f32>().max(1.0);
+    let width = c.n_actions();
+    let action_vectors_host: Vec<f32> = if batch.action_vectors.is_empty() {
+        Vec::new()
+    } else {
+        time_major(&batch.action_vectors, b, t, width)
+            .chunks_exact(width)
+            .zip(&mask_host)
+            .flat_map(|(a, &m)| a.iter().map(move |&x| if m == 0.0 { 0.0 } else { x }))
+            .collect()
+    };
+    let actions = match c.head {
+        Head::Categorical { .. } => {
+            let indices: Vec<i32> = actions_host.iter().map(|&a| a as i32).collect();
+            ActionInputs::Discrete(Tensor::<2, Int>::from_data(
+                TensorData::new(indices, [b * t, 1]),
+                device,
+            ))
+        }
+        Head::Gaussian { dims } => {
+            ActionInputs::Continuous(tensor2(action_vectors_host.clone(), [b * t, dims], device))
+        }
+    };
     Prepared {
         b,
         t,
@@ -129,8 +162,9 @@ pub(super) fn prepare(
         keep,
         demo,
         chunks: ChunkIndex::new(index),
-        actions: Tensor::<2, Int>::from_data(TensorData::new(actions_i, [b * t, 1]), device),
+        actions,
         actions_host,
+        action_vectors_host,
         mask: tensor1(mask_host.clone(), device),
         mask_host,
         count,
@@ -146,10 +180,9 @@ pub(super) fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
         &p.keep,
     );
     let (n, a) = (p.b * p.t, c.n_actions());
-    let log_probs = log_softmax(raw.clone().narrow(1, 0, a), 1);
     let values = raw.clone().narrow(1, a, 1).reshape([n]);
     Output {
-        log_probs,
+        policy: Distribution::of(net, c, &raw),
         values,
         raw,
     }
@@ -188,18 +221,32 @@ pub(super) fn target(v: &[f32], p: &Prepared) -> Vec<f32> {
         .collect()
 }
 
-/// Fraction of real SL steps whose arg-max action is the demo's action.
-pub(super) fn sl_accuracy(raw: &[f32], p: &Prepared, a: usize) -> f32 {
+/// Fraction of real SL steps whose most likely action is the demo's: the arg-max logit, or
+/// under a Gaussian head the mean clipped to [−1, 1] (where the env clips) within
+/// [`SL_MATCH_TOLERANCE`] of the demo's action in every component.
+pub(super) fn sl_accuracy(raw: &[f32], p: &Prepared, c: &PolicyConfig) -> f32 {
+    let a = c.n_actions();
     let mut hits = 0.0f32;
     for (row, out) in raw.chunks_exact(a + 1).enumerate() {
         if p.mask_host[row] == 0.0 {
             continue;
         }
-        let logits = &out[..a];
-        let best = (0..a)
-            .max_by(|&i, &j| logits[i].total_cmp(&logits[j]).then(j.cmp(&i)))
-            .expect("at least one action");
-        if best == p.actions_host[row] as usize {
+        let policy = &out[..a];
+        let hit = match c.head {
+            Head::Categorical { .. } => {
+                let best = (0..a)
+                    .max_by(|&i, &j| policy[i].total_cmp(&policy[j]).then(j.cmp(&i)))
+                    .expect("at least one action");
+                best == p.actions_host[row] as usize
+            }
+            Head::Gaussian { .. } => policy
+                .iter()
+                .zip(&p.action_vectors_host[row * a..(row + 1) * a])
+                .all(|(mean, demo)| {
+                    (mean.clamp(-1.0, 1.0) - demo.clamp(-1.0, 1.0)).abs() <= SL_MATCH_TOLERANCE
+                }),
+        };
+        if hit {
             hits += 1.0;
         }
     }

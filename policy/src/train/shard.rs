@@ -67,7 +67,7 @@ pub(super) fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> Sh
         let mut p = prepare(&leaves, c, batch, device);
         p.count = counts.ppo;
         let out = forward(&leaves, c, &p);
-        let log_pa = loss::action_log_probs(out.log_probs.clone(), p.actions.clone());
+        let log_pa = out.policy.log_prob(&p.actions);
         let old_log_probs = target(&targets.old_log_probs, &p);
         let inputs = PpoInputs {
             old_log_probs: tensor1(old_log_probs.clone(), device),
@@ -77,7 +77,8 @@ pub(super) fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> Sh
             mask: p.mask.clone(),
             count: p.count,
         };
-        let terms = loss::ppo_loss(log_pa.clone(), out.log_probs, out.values, &inputs, h.clip);
+        let entropy = out.policy.entropy();
+        let terms = loss::ppo_loss(log_pa.clone(), entropy, out.values, &inputs, h.clip);
         let l = terms.policy.clone() + terms.value.clone().mul_scalar(h.value_coef)
             - terms.entropy.clone().mul_scalar(h.entropy_coef);
         total = Some(l);
@@ -89,7 +90,7 @@ pub(super) fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> Sh
         let mut p = prepare(&leaves, c, batch, device);
         p.count = counts.sl;
         let out = forward(&leaves, c, &p);
-        let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
+        let log_pa = out.policy.log_prob(&p.actions);
         let l = loss::sl_loss(log_pa, &p.mask, p.count);
         total = Some(match total {
             Some(t) => t + l.clone().mul_scalar(beta),
@@ -102,7 +103,7 @@ pub(super) fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> Sh
     if let Some((batch, targets)) = &shard.sil {
         let p = prepare(&leaves, c, batch, device);
         let out = forward(&leaves, c, &p);
-        let log_pa = loss::action_log_probs(out.log_probs, p.actions.clone());
+        let log_pa = out.policy.log_prob(&p.actions);
         let inputs = SilInputs {
             returns: tensor1(target(&targets.returns, &p), device),
             weights: tensor1(target(&targets.weights, &p), device),
@@ -152,7 +153,7 @@ pub(super) fn shard_step(net: &Net, settings: StepSettings, shard: &Shard) -> Sh
     }
     if let Some((raw, p)) = sl_host {
         out.sl_loss = values.next().unwrap_or_default();
-        out.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c.n_actions());
+        out.sl_accuracy = sl_accuracy(&network::to_vec(raw), &p, c);
     }
     if with_sil {
         out.sil_policy_loss = values.next().unwrap_or_default();
