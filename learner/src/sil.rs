@@ -27,7 +27,8 @@ use std::path::Path;
 pub const REPLAY_FILE: &str = "sil_replay.bin";
 const KIND: &str = "the PPO+SIL replay";
 const MAGIC: &[u8; 8] = b"DTSILSIL";
-const FORMAT_VERSION: u32 = 2;
+/// The replay file's format version (its body is the postcard of [`RolloutSegment`]s).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Keeps a never-drawn priority above zero, so every stored segment can be drawn again once
 /// the value function has moved.

@@ -502,7 +502,7 @@ fn ppo_sil_replay_files() {
     let file = std::fs::read(&path).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
     fuzz("sil replay", &[file], repair_frame, |b| {
-        framed::parse(b, b"DTSILSIL", 1).is_ok_and(|body| {
+        framed::parse(b, b"DTSILSIL", learner::sil::FORMAT_VERSION).is_ok_and(|body| {
             SilReplay::decode(body, SilConfig::default(), 0.9, &ROLLOUT_LAYOUT).is_ok()
         })
     });
