@@ -4,10 +4,7 @@
 
 use burn::tensor::{Int, Tensor, activation::log_softmax};
 
-use crate::{Head, PolicyConfig, network::Net};
-
-/// ½·ln(2π).
-const HALF_LN_2PI: f32 = 0.918_938_5;
+use crate::{Head, PolicyConfig, gaussian::HALF_LN_2PI, network::Net};
 
 /// The actions a batch took, as the head's kind needs them.
 pub(crate) enum ActionInputs {

@@ -1,8 +1,9 @@
 //! The diagonal Gaussian head on the host: what actors and learner both read off the means
 //! and the log standard deviations.
 
-/// ½·ln(2π).
-const HALF_LN_2PI: f32 = 0.918_938_5;
+/// ½·ln(2π), the Gaussian's normalising term per component (also on tensors,
+/// [`crate::distribution`]).
+pub(crate) const HALF_LN_2PI: f32 = 0.918_938_5;
 
 /// log π(a) = Σ_d −½((a_d − μ_d)/σ_d)² − log σ_d − ½·ln 2π, for an action as sampled (before
 /// any clipping).

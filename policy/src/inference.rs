@@ -73,8 +73,8 @@ impl Inference {
                 found: config,
             });
         }
-        self.net = Net::from_values(&config, values, &self.device);
-        self.log_std = self.net.log_std.clone().map(network::to_vec);
+        let net = Net::from_values(&config, values, &self.device);
+        *self = Inference::with_net(config, self.device.clone(), net);
         Ok(())
     }
 

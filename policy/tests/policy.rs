@@ -15,6 +15,18 @@ fn config() -> PolicyConfig {
     PolicyConfig::categorical(3, 5)
 }
 
+/// A trainer with the default hyper-parameters but the learning rate `lr`.
+fn trainer_with_lr(c: &PolicyConfig, seed: u64, lr: f64) -> Trainer {
+    Trainer::new(
+        c,
+        seed,
+        PpoHyper {
+            lr,
+            ..PpoHyper::default()
+        },
+    )
+}
+
 fn uniform(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-scale..scale)).collect()
 }
@@ -132,14 +144,7 @@ fn bits(v: &[f32]) -> Vec<u32> {
 #[test]
 fn actor_and_learner_compute_the_same_policy() {
     let c = config();
-    let mut trainer = Trainer::new(
-        &c,
-        11,
-        PpoHyper {
-            lr: 1e-3,
-            ..PpoHyper::default()
-        },
-    );
+    let mut trainer = trainer_with_lr(&c, 11, 1e-3);
     let batch = random_batch(&c, 6, 9, 1);
     // Compare trained weights, not only the initial ones.
     for i in 0..3 {
@@ -702,11 +707,7 @@ fn self_imitation_imitates_only_what_returned_more_than_expected() {
     assert_eq!((stats.sil_policy_loss, stats.sil_value_loss), (0.0, 0.0));
     assert_eq!(worse.weights(), before.0);
 
-    let fast = PpoHyper {
-        lr: 3e-3,
-        ..PpoHyper::default()
-    };
-    let mut better = Trainer::new(&c, 8, fast);
+    let mut better = trainer_with_lr(&c, 8, 3e-3);
     better.set_sil(SilHyper {
         value_coef: 0.01,
         max_advantage: 1.0,
@@ -773,14 +774,7 @@ fn walk_batch(c: &PolicyConfig, b: usize, rng: &mut ChaCha8Rng) -> SequenceBatch
 #[test]
 fn supervised_imitation_learns_to_follow_the_demo() {
     let c = config();
-    let mut t = Trainer::new(
-        &c,
-        4,
-        PpoHyper {
-            lr: 3e-3,
-            ..PpoHyper::default()
-        },
-    );
+    let mut t = trainer_with_lr(&c, 4, 3e-3);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let mut recent = Vec::new();
     let mut first = None;
@@ -806,14 +800,7 @@ fn supervised_imitation_learns_to_follow_the_demo() {
 #[test]
 fn ppo_raises_the_probability_of_the_advantageous_action() {
     let c = config();
-    let mut t = Trainer::new(
-        &c,
-        6,
-        PpoHyper {
-            lr: 1e-3,
-            ..PpoHyper::default()
-        },
-    );
+    let mut t = trainer_with_lr(&c, 6, 1e-3);
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let b = 64;
     let (l, f) = (c.demo_len, c.feature_dim);
@@ -913,14 +900,7 @@ fn gaussian_nll(t: &Trainer, batch: &SequenceBatch) -> f32 {
 #[test]
 fn a_gaussian_policy_is_the_same_for_actor_and_learner() {
     let c = gaussian_config();
-    let mut trainer = Trainer::new(
-        &c,
-        11,
-        PpoHyper {
-            lr: 1e-2,
-            ..PpoHyper::default()
-        },
-    );
+    let mut trainer = trainer_with_lr(&c, 11, 1e-2);
     assert_eq!(trainer.log_std(), Some(vec![0.0, 0.0]), "σ = 1 at first");
     let batch = random_continuous_batch(&c, 6, 9, 1);
     for i in 0..3 {
@@ -990,14 +970,7 @@ fn gaussian_losses_follow_the_normal_density() {
 #[test]
 fn ppo_moves_the_gaussian_towards_the_advantageous_actions() {
     let c = gaussian_config();
-    let mut t = Trainer::new(
-        &c,
-        6,
-        PpoHyper {
-            lr: 3e-3,
-            ..PpoHyper::default()
-        },
-    );
+    let mut t = trainer_with_lr(&c, 6, 3e-3);
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let (b, l, f) = (64, c.demo_len, c.feature_dim);
     let batch = |action_vectors: Vec<f32>| SequenceBatch {

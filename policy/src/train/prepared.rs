@@ -122,26 +122,9 @@ pub(super) fn prepare(
     let keep = Resets::new(keep);
 
     let mask_host = time_major(&batch.mask, b, t, 1);
-    let actions_host: Vec<u32> = if batch.actions.is_empty() {
-        Vec::new()
-    } else {
-        time_major(&batch.actions, b, t, 1)
-            .into_iter()
-            .zip(&mask_host)
-            .map(|(a, &m)| if m == 0.0 { 0 } else { a })
-            .collect()
-    };
+    let actions_host = masked_time_major(&batch.actions, b, t, &mask_host);
+    let action_vectors_host = masked_time_major(&batch.action_vectors, b, t, &mask_host);
     let count = mask_host.iter().sum::<f32>().max(1.0);
-    let width = c.n_actions();
-    let action_vectors_host: Vec<f32> = if batch.action_vectors.is_empty() {
-        Vec::new()
-    } else {
-        time_major(&batch.action_vectors, b, t, width)
-            .chunks_exact(width)
-            .zip(&mask_host)
-            .flat_map(|(a, &m)| a.iter().map(move |&x| if m == 0.0 { 0.0 } else { x }))
-            .collect()
-    };
     let actions = match c.head {
         Head::Categorical { .. } => {
             let indices: Vec<i32> = actions_host.iter().map(|&a| a as i32).collect();
@@ -214,10 +197,23 @@ pub(super) fn normalise_advantages(adv: &[f32], mask: &[f32]) -> Vec<f32> {
 
 /// A time-major copy of a target with padding zeroed, so garbage there cannot reach the loss.
 pub(super) fn target(v: &[f32], p: &Prepared) -> Vec<f32> {
-    time_major(v, p.b, p.t, 1)
-        .into_iter()
-        .zip(&p.mask_host)
-        .map(|(x, &m)| if m == 0.0 { 0.0 } else { x })
+    masked_time_major(v, p.b, p.t, &p.mask_host)
+}
+
+/// Batch-major per-step values (any number per step, none for an absent field) time-major,
+/// with the padding steps' values zeroed.
+fn masked_time_major<T: Copy + Default>(v: &[T], b: usize, t: usize, mask: &[f32]) -> Vec<T> {
+    let width = v.len() / (b * t);
+    if width == 0 {
+        return Vec::new();
+    }
+    time_major(v, b, t, width)
+        .chunks_exact(width)
+        .zip(mask)
+        .flat_map(|(step, &m)| {
+            step.iter()
+                .map(move |&x| if m == 0.0 { T::default() } else { x })
+        })
         .collect()
 }
 
