@@ -28,7 +28,8 @@ bench_buffer() {
 }
 
 bench_envs() {
-    MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)" cargo bench -p envs --features mujoco --bench envs
+    deploy/fetch-atari.sh >/dev/null
+    MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)" cargo bench -p envs --features mujoco,atari --bench envs
 }
 
 bench_policy() {

@@ -6,18 +6,25 @@
 #                   [--steps N] [--run-dir DIR] [--sync] [--set SECTION.KEY=VALUE ...]
 # Prints the run folder (logs, metrics.jsonl, curves.png, summary.json) at the end.
 #
-# The actor is built with the MuJoCo point mazes (feature `mujoco`) when
-# deploy/fetch-mujoco.sh can provide the library, and without them otherwise (a point-maze
-# run then says so). It is built in a cargo run of its own so that no other process links
-# MuJoCo; both builds keep their artifacts side by side, so neither rebuilds the other's.
+# The actor is built with the simulators it can have: the MuJoCo point mazes (feature
+# `mujoco`) when deploy/fetch-mujoco.sh can provide the library, Atari (feature `atari`)
+# when deploy/fetch-atari.sh can provide cmake and the ROM; a run of a domain left out says
+# so. It is built in a cargo run of its own so that no other process links a simulator;
+# the builds keep their artifacts side by side, so neither rebuilds the other's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+features=()
 if MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)"; then
     export MUJOCO_DYNAMIC_LINK_DIR
-    cargo build --release --quiet -p actor --features mujoco
+    features+=(mujoco)
 else
     echo "warning: building the actor without the MuJoCo point mazes (see the error above)" >&2
-    cargo build --release --quiet -p actor
 fi
+if deploy/fetch-atari.sh >/dev/null; then
+    features+=(atari)
+else
+    echo "warning: building the actor without Atari (see the error above)" >&2
+fi
+cargo build --release --quiet -p actor --features "$(IFS=,; echo "${features[*]}")"
 cargo build --release --quiet -p buffer-service -p learner -p supervisor -p tools --bins
 exec target/release/dtsil-run "$@"

@@ -405,3 +405,134 @@ fn a_start_position_is_refused_by_the_grid_domains() {
     assert_eq!(code, 1);
     assert!(message.contains("applies to point-maze only"), "{message}");
 }
+
+/// Appendix D's bin of a RAM coordinate, written out again from MONTEZUMA.md.
+#[cfg(feature = "atari")]
+fn spec_bin(v: i64, lo: i64, hi: i64) -> i64 {
+    ((v - lo) * 9).div_euclid(hi - lo + 1).clamp(0, 8)
+}
+
+#[cfg(feature = "atari")]
+#[test]
+fn replay_takes_montezumas_first_key_then_a_door_with_the_spec_embedding_at_every_step() {
+    let out = dtsil_actor(&[
+        "replay",
+        "--env",
+        "montezuma",
+        "--noops",
+        "0",
+        "--actions",
+        &route_file("montezuma_key_door"),
+        "--json",
+    ]);
+    let v = json(&out);
+    assert_eq!(v["return"], 400);
+    let steps = v["steps"].as_array().unwrap();
+    let paid: Vec<i64> = steps
+        .iter()
+        .filter(|s| s["reward"] != 0)
+        .map(|s| s["reward"].as_i64().unwrap())
+        .collect();
+    assert_eq!(paid, [100, 300], "the key, then a door");
+    let mut k = 0;
+    for s in steps {
+        let at = |name: &str| s[name].as_f64().unwrap() as i64;
+        match s["reward"].as_i64().unwrap() {
+            100 => k += 1,
+            300 => k -= 1,
+            _ => {}
+        }
+        let expected = serde_json::json!([
+            at("level"),
+            at("room"),
+            spec_bin(at("x"), 1, 152),
+            spec_bin(at("y"), 134, 254),
+            k
+        ]);
+        assert_eq!(s["embedding"], expected, "step {}", s["t"]);
+        assert_eq!(at("lives"), 6, "no life lost, step {}", s["t"]);
+    }
+    assert_eq!(steps.last().unwrap()["done"], false);
+    // The key lies in room 1, down on the left.
+    let key = steps.iter().find(|s| s["reward"] == 100).unwrap();
+    assert_eq!(key["room"], 1.0);
+    assert!(key["x"].as_f64().unwrap() < 40.0, "{key}");
+}
+
+#[cfg(feature = "atari")]
+#[test]
+fn montezuma_noops_move_the_game_and_mistakes_are_one_line_errors() {
+    let first = |noops: &str| {
+        let v = json(&dtsil_actor(&[
+            "replay",
+            "--env",
+            "montezuma",
+            "--noops",
+            noops,
+            "--actions",
+            "0",
+            "--json",
+        ]));
+        v["steps"][0].clone()
+    };
+    assert_eq!(first("0")["embedding"], serde_json::json!([0, 1, 4, 7, 0]));
+    assert_eq!(first("30")["t"], 0, "no-op frames are not steps");
+
+    let (code, message) = failure(&dtsil_actor(&[
+        "replay",
+        "--env",
+        "montezuma",
+        "--rom",
+        "/nonexistent/montezuma_revenge.bin",
+        "--actions",
+        "0",
+    ]));
+    assert_eq!(code, 1);
+    assert!(
+        message.contains("/nonexistent/montezuma_revenge.bin")
+            && message.contains("deploy/fetch-atari.sh"),
+        "{message}"
+    );
+    let (code, message) = failure(&dtsil_actor(&[
+        "replay",
+        "--env",
+        "montezuma",
+        "--actions",
+        "18",
+    ]));
+    assert_eq!(code, 1);
+    assert!(message.contains("use discrete actions 0..=17"), "{message}");
+}
+
+#[cfg(not(feature = "atari"))]
+#[test]
+fn montezuma_without_ale_says_how_to_build_it() {
+    let (code, message) = failure(&dtsil_actor(&[
+        "replay",
+        "--env",
+        "montezuma",
+        "--actions",
+        "0",
+    ]));
+    assert_eq!(code, 1);
+    // The ROM (deploy/test.sh fetches it) passes its check; the emulator is what is missing.
+    assert!(
+        message.contains("env `montezuma` is not in this build; build with `--features atari`"),
+        "{message}"
+    );
+}
+
+#[test]
+fn noops_are_refused_by_the_other_domains() {
+    let (code, message) = failure(&dtsil_actor(&[
+        "replay",
+        "--env",
+        "key-door-treasure",
+        "--noops",
+        "3",
+        "--actions",
+        "1",
+    ]));
+    assert_eq!(code, 1);
+    assert!(message.contains("applies to montezuma only"), "{message}");
+}

@@ -1,6 +1,8 @@
 //! Raw env steps per second of the grid domains, through `Box<dyn Env>` as actors use them;
 //! with feature `mujoco`, the point maze on MuJoCo (10 physics steps per agent step) beside
-//! the spec's reference kinematics on the same random actions.
+//! the spec's reference kinematics on the same random actions; with feature `atari`,
+//! Montezuma's Revenge on ALE (4 emulator frames per agent step) with and without building
+//! the observation.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use envs::{Env, make_env};
@@ -103,5 +105,47 @@ fn point_maze(c: &mut Criterion) {
 #[cfg(not(feature = "mujoco"))]
 fn point_maze(_: &mut Criterion) {}
 
-criterion_group!(benches, envs, point_maze);
+/// Montezuma's Revenge with uniformly random actions of the 18, no-op frames drawn at each
+/// reset: the agent step with o_t (two screens converted, pooled, shrunk, stacked) and
+/// without (ALE's four frames and the RAM).
+#[cfg(feature = "atari")]
+fn montezuma(c: &mut Criterion) {
+    use envs::montezuma::{ACTIONS, Montezuma};
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let actions: Vec<Action> = (0..STEPS)
+        .map(|_| Action::Discrete(rng.random_range(0..ACTIONS)))
+        .collect();
+    let mut group = c.benchmark_group("montezuma");
+    group.throughput(Throughput::Elements(STEPS as u64));
+    group.sample_size(10);
+    let with = Montezuma::new(None, None).expect("the ROM from deploy/fetch-atari.sh");
+    let without = Montezuma::new(None, None)
+        .expect("the ROM from deploy/fetch-atari.sh")
+        .without_observation();
+    for (name, mut env) in [
+        ("step with observation", with),
+        ("step without observation", without),
+    ] {
+        let mut seed = 0;
+        env.reset(seed);
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                for &a in &actions {
+                    let t = env.step(a).expect("valid action");
+                    if t.done {
+                        seed += 1;
+                        env.reset(seed);
+                    }
+                    black_box(t);
+                }
+            })
+        });
+    }
+    group.finish();
+}
+
+#[cfg(not(feature = "atari"))]
+fn montezuma(_: &mut Criterion) {}
+
+criterion_group!(benches, envs, point_maze, montezuma);
 criterion_main!(benches);

@@ -11,6 +11,7 @@
 pub mod grid;
 pub mod key_door_treasure;
 mod map;
+pub mod montezuma;
 pub mod point_maze;
 pub mod render;
 pub mod replay;
@@ -26,10 +27,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The names [`make_env`] accepts.
-pub const ENV_NAMES: [&str; 3] = [
+pub const ENV_NAMES: [&str; 4] = [
     key_door_treasure::NAME,
     toy_montezuma::NAME,
     point_maze::NAME,
+    montezuma::NAME,
 ];
 
 /// The actions an env accepts.
@@ -129,6 +131,12 @@ pub enum EnvError {
     },
     /// The simulator refused the env's model.
     Simulator(String),
+    /// The Atari ROM is missing or not the pinned one.
+    Rom(montezuma::rom::RomError),
+    /// A map file was named for a domain that has none.
+    NoMap {
+        env: &'static str,
+    },
 }
 
 impl fmt::Display for EnvError {
@@ -158,6 +166,11 @@ impl fmt::Display for EnvError {
                 "env `{env}` takes no warm-up actions ({why}); leave the warm-up unset or 0"
             ),
             EnvError::Simulator(e) => f.write_str(e),
+            EnvError::Rom(e) => e.fmt(f),
+            EnvError::NoMap { env } => write!(
+                f,
+                "env `{env}` has no map file; leave env.map (--map) unset and name the ROM with env.rom (--rom)"
+            ),
         }
     }
 }
@@ -167,7 +180,9 @@ impl std::error::Error for EnvError {
         match self {
             EnvError::ReadMap { error, .. } => Some(error),
             EnvError::Map(e) => Some(e),
+            EnvError::Rom(e) => Some(e),
             EnvError::UnknownEnv(_)
+            | EnvError::NoMap { .. }
             | EnvError::NotBuilt { .. }
             | EnvError::NoWarmup { .. }
             | EnvError::Simulator(_) => None,
@@ -270,6 +285,15 @@ pub trait Env: Domain {
         ))
     }
 
+    /// Makes every reset take exactly `noops` no-op frames instead of the seed's draw
+    /// (replays of Atari); refused by the other domains.
+    fn fix_noops(&mut self, noops: usize) -> Result<(), String> {
+        Err(format!(
+            "env `{}` has no no-op frames; --noops {noops} applies to montezuma only",
+            self.name()
+        ))
+    }
+
     /// The current state as text, one character per cell.
     fn render_text(&self) -> String {
         render::state_text(self.canvas(), &self.embedding())
@@ -281,14 +305,43 @@ pub trait Env: Domain {
     }
 }
 
+/// The files an env is made from: a map (grid domains, point mazes) or a ROM (Atari); `None`
+/// for the paper's map and the cached ROM.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EnvFiles<'a> {
+    pub map: Option<&'a Path>,
+    pub rom: Option<&'a Path>,
+}
+
+impl<'a> EnvFiles<'a> {
+    pub fn map(map: Option<&'a Path>) -> Self {
+        Self { map, rom: None }
+    }
+}
+
 /// Makes the env called `name`, from the map file `map` (or the built-in map of the paper)
-/// and with `warmup` random actions before each episode (or the domain's default).
+/// and with `warmup` random actions before each episode (or the domain's default; on
+/// Atari, the most no-op frames).
 pub fn make_env(
     name: &str,
     map: Option<&Path>,
     warmup: Option<usize>,
 ) -> Result<Box<dyn Env>, EnvError> {
+    make_env_from(name, EnvFiles::map(map), warmup)
+}
+
+/// [`make_env`] with a ROM as well as a map.
+pub fn make_env_from(
+    name: &str,
+    files: EnvFiles,
+    warmup: Option<usize>,
+) -> Result<Box<dyn Env>, EnvError> {
     check_warmup(name, warmup)?;
+    if name == montezuma::NAME {
+        no_map(name, files.map)?;
+        return montezuma_env(files.rom, warmup);
+    }
+    let map = files.map;
     let loaded = read_map(name, map)?;
     let source = loaded.as_ref().map(|(file, text)| MapSource { file, text });
     match name {
@@ -301,9 +354,24 @@ pub fn make_env(
 
 /// What [`make_env`] would refuse of `name`, `map` and `warmup`, found without a simulator
 /// (a build without the env's feature refuses the env itself, which this cannot see).
-pub fn check_env(name: &str, map: Option<&Path>, warmup: Option<usize>) -> Result<(), EnvError> {
+pub fn check_env(name: &str, files: EnvFiles, warmup: Option<usize>) -> Result<(), EnvError> {
     check_warmup(name, warmup)?;
-    make_domain(name, map).map(drop)
+    if name == montezuma::NAME {
+        no_map(name, files.map)?;
+        return montezuma::rom::check(files.rom)
+            .map(drop)
+            .map_err(EnvError::Rom);
+    }
+    make_domain(name, files.map).map(drop)
+}
+
+fn no_map(name: &str, map: Option<&Path>) -> Result<(), EnvError> {
+    match map {
+        Some(_) if name == montezuma::NAME => Err(EnvError::NoMap {
+            env: montezuma::NAME,
+        }),
+        _ => Ok(()),
+    }
 }
 
 fn check_warmup(name: &str, warmup: Option<usize>) -> Result<(), EnvError> {
@@ -320,6 +388,10 @@ fn check_warmup(name: &str, warmup: Option<usize>) -> Result<(), EnvError> {
 /// behind it: what the learner and the plots need, in any build. (The point maze's is the
 /// reference kinematics, which nothing can step through a [`Domain`].)
 pub fn make_domain(name: &str, map: Option<&Path>) -> Result<Box<dyn Domain>, EnvError> {
+    if name == montezuma::NAME {
+        no_map(name, map)?;
+        return Ok(Box::new(montezuma::Rules));
+    }
     let loaded = read_map(name, map)?;
     let source = loaded.as_ref().map(|(file, text)| MapSource { file, text });
     match name {
@@ -346,6 +418,22 @@ fn read_map(name: &str, map: Option<&Path>) -> Result<Option<(String, String)>, 
         Ok((path.display().to_string(), text))
     })
     .transpose()
+}
+
+/// Montezuma's Revenge on ALE.
+#[cfg(feature = "atari")]
+fn montezuma_env(rom: Option<&Path>, noop_max: Option<usize>) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(montezuma::Montezuma::new(rom, noop_max)?))
+}
+
+#[cfg(not(feature = "atari"))]
+fn montezuma_env(rom: Option<&Path>, _noop_max: Option<usize>) -> Result<Box<dyn Env>, EnvError> {
+    montezuma::rom::check(rom).map_err(EnvError::Rom)?;
+    Err(EnvError::NotBuilt {
+        env: montezuma::NAME,
+        feature: "atari",
+        setup: "cmake installed (deploy/fetch-atari.sh installs it and the ROM)",
+    })
 }
 
 /// The point maze on MuJoCo.

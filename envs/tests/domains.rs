@@ -396,11 +396,11 @@ fn make_env_knows_both_domains_and_names_the_valid_ones() {
     );
     let env = make_env("toy-montezuma", None, Some(0)).unwrap();
     assert_eq!((env.name(), env.warmup()), ("toy-montezuma", 0));
-    let err = make_env("montezuma", None, None).err().unwrap();
+    let err = make_env("pitfall", None, None).err().unwrap();
     assert!(matches!(err, EnvError::UnknownEnv(_)));
     assert_eq!(
         err.to_string(),
-        "unknown env `montezuma`; valid names are: key-door-treasure, toy-montezuma, point-maze"
+        "unknown env `pitfall`; valid names are: key-door-treasure, toy-montezuma, point-maze, montezuma"
     );
     fn is_send<T: Send>(_: &T) {}
     is_send(&env);

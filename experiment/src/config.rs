@@ -130,11 +130,14 @@ impl std::str::FromStr for Algo {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
-    /// `key-door-treasure` or `toy-montezuma`.
+    /// `key-door-treasure`, `toy-montezuma`, `point-maze` or `montezuma`.
     pub name: String,
     /// A map file of the domain's format instead of the paper's.
     pub map: Option<std::path::PathBuf>,
-    /// Random actions before step 0 instead of the domain's number.
+    /// Atari: the ROM `montezuma_revenge.bin` (default: where deploy/fetch-atari.sh puts it).
+    pub rom: Option<std::path::PathBuf>,
+    /// Random actions before step 0 instead of the domain's number (Atari: the most raw
+    /// no-op frames, 30 by default).
     pub warmup: Option<usize>,
 }
 
@@ -143,6 +146,7 @@ impl Default for EnvConfig {
         Self {
             name: "key-door-treasure".into(),
             map: None,
+            rom: None,
             warmup: None,
         }
     }

@@ -21,6 +21,12 @@ pub enum SupervisorError {
     /// The env cannot be made from the config (unknown name, malformed map).
     #[error("the config's env cannot be made: {0}")]
     Env(#[source] envs::EnvError),
+    /// The env's policy needs its observation frames, which the learner does not train on.
+    #[error(
+        "env `{env}` needs a policy that sees its {h}×{w}×{c} observation frames (Appendix E's convolutional torso), which the learner does not have; `dtsil-actor replay --env {env}` steps the env itself",
+        h = shape[0], w = shape[1], c = shape[2]
+    )]
+    NeedsPixelPolicy { env: String, shape: [usize; 3] },
     #[error("cannot find the folder of this executable, where the member binaries are: {0}")]
     BinDir(std::io::Error),
     /// A member binary is not next to `dtsil-run`.

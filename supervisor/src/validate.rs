@@ -55,11 +55,24 @@ fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
 }
 
 /// Checks the env as every actor and the learner will make it: its name, its map (read and
-/// parsed) and its warm-up. Whether the actor is built with the env's simulator the actor
-/// says itself, in its first line.
+/// parsed) or ROM (checksum), its warm-up, and that the policy can see what the env shows.
+/// Whether the actor is built with the env's simulator the actor says itself, in its first
+/// line.
 fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
     let env = &config.env;
-    envs::check_env(&env.name, env.map.as_deref(), env.warmup).map_err(SupervisorError::Env)
+    let files = envs::EnvFiles {
+        map: env.map.as_deref(),
+        rom: env.rom.as_deref(),
+    };
+    envs::check_env(&env.name, files, env.warmup).map_err(SupervisorError::Env)?;
+    let domain = envs::make_domain(&env.name, env.map.as_deref()).map_err(SupervisorError::Env)?;
+    match domain.observation_shape() {
+        Some(shape) => Err(SupervisorError::NeedsPixelPolicy {
+            env: env.name.clone(),
+            shape,
+        }),
+        None => Ok(()),
+    }
 }
 
 fn check_binaries(bin_dir: &Path) -> Result<(), SupervisorError> {
@@ -115,6 +128,28 @@ mod tests {
             error.contains("cargo build --release --workspace --bins"),
             "{error}"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn montezuma_names_a_bad_rom_a_map_it_has_none_of_and_the_pixel_policy() {
+        let dir = scratch("rom");
+        let mut config = ExperimentConfig::default();
+        config.env.name = "montezuma".into();
+        let rom = dir.join("montezuma_revenge.bin");
+        std::fs::write(&rom, b"short").unwrap();
+        config.env.rom = Some(rom.clone());
+        let error = check_env(&config).unwrap_err().to_string();
+        assert!(error.contains(&*rom.to_string_lossy()), "{error}");
+        assert!(error.contains("deploy/fetch-atari.sh"), "{error}");
+        config.env.map = Some(dir.join("map.txt"));
+        let error = check_env(&config).unwrap_err().to_string();
+        assert!(error.contains("has no map file"), "{error}");
+        config.env.map = None;
+        // The good ROM (deploy/test.sh fetches it): only the policy is missing.
+        config.env.rom = None;
+        let error = check_env(&config).unwrap_err().to_string();
+        assert!(error.contains("84×84×4 observation frames"), "{error}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -6,7 +6,7 @@
 use clap::{Args, Parser, Subcommand};
 use envs::render;
 use envs::replay::{Replay, ReplayStep, parse_actions, replay};
-use envs::{ENV_NAMES, Env, make_env};
+use envs::{ENV_NAMES, Env, EnvFiles, make_env_from};
 use protocol::Action;
 use std::io::{self, Write};
 use std::path::PathBuf;
@@ -50,13 +50,20 @@ struct RunArgs {
 
 #[derive(Args)]
 struct ReplayArgs {
-    /// The environment: key-door-treasure, toy-montezuma or point-maze (built with the
-    /// `mujoco` feature).
+    /// The environment: key-door-treasure, toy-montezuma, point-maze (built with the
+    /// `mujoco` feature) or montezuma (built with `atari`).
     #[arg(long, value_parser = env_name)]
     env: String,
     /// A map file in the environment's format (default: the paper's map).
     #[arg(long, value_name = "PATH")]
     map: Option<PathBuf>,
+    /// montezuma: the ROM montezuma_revenge.bin (default: where deploy/fetch-atari.sh puts it).
+    #[arg(long, value_name = "PATH")]
+    rom: Option<PathBuf>,
+    /// montezuma: exactly this many raw no-op frames after the reset instead of the seed's
+    /// draw from 0..=30.
+    #[arg(long, value_name = "N")]
+    noops: Option<usize>,
     /// Seed of the random warm-up.
     #[arg(long, default_value_t = 0, value_name = "S")]
     seed: u64,
@@ -65,7 +72,7 @@ struct ReplayArgs {
     #[arg(long, value_name = "N")]
     warmup: Option<usize>,
     /// Comma-separated actions, e.g. 3,3,0 (grid domains: 0 up, 1 down, 2 left, 3 right,
-    /// 4 no-op), dx:dy pairs, or a JSON array ([[1,0],[0.5,-1]] for point-maze); @PATH reads
+    /// 4 no-op; montezuma: ALE ids 0..=17), dx:dy pairs, or a JSON array ([[1,0],[0.5,-1]] for point-maze); @PATH reads
     /// them from a file.
     #[arg(long, value_parser = action_list, allow_hyphen_values = true)]
     actions: ActionList,
@@ -172,10 +179,16 @@ fn run_command(args: RunArgs) -> Result<(), String> {
 }
 
 fn replay_command(args: ReplayArgs) -> Result<(), String> {
-    let mut env =
-        make_env(&args.env, args.map.as_deref(), args.warmup).map_err(|e| e.to_string())?;
+    let files = EnvFiles {
+        map: args.map.as_deref(),
+        rom: args.rom.as_deref(),
+    };
+    let mut env = make_env_from(&args.env, files, args.warmup).map_err(|e| e.to_string())?;
     if let Some(start) = args.start {
         env.fix_start(start)?;
+    }
+    if let Some(noops) = args.noops {
+        env.fix_noops(noops)?;
     }
     let outcome = replay(env.as_mut(), args.seed, &args.actions.0);
     let mut out = io::stdout().lock();
@@ -213,10 +226,16 @@ fn write_table(
 ) -> io::Result<()> {
     writeln!(
         out,
-        "{}: seed {}, warm-up {} random actions, time limit {} steps, start {}",
+        "{}: seed {}, warm-up {}, time limit {} steps, start {}",
         env.name(),
         args.seed,
-        env.warmup(),
+        match args.noops {
+            Some(n) => format!("{n} raw no-op frames"),
+            None if env.observation_shape().is_some() => {
+                format!("0..={} raw no-op frames", env.warmup())
+            }
+            None => format!("{} random actions", env.warmup()),
+        },
         env.time_limit(),
         replay.start
     )?;

@@ -13,7 +13,7 @@ use super::link::{BufferLink, DemoReply, Flow};
 use super::outbox::Outbox;
 use super::slot::{Mode, Slot};
 use super::weights::{staleness_bound, wait_for_weights};
-use envs::{ActionSpace, make_env};
+use envs::{ActionSpace, EnvFiles, make_env_from};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::Inference;
@@ -126,11 +126,11 @@ impl<'a> Actor<'a> {
         let k = config.actors.envs;
         let mut slots = Vec::with_capacity(k);
         for env_index in 0..k {
-            let env = make_env(
-                &config.env.name,
-                config.env.map.as_deref(),
-                config.env.warmup,
-            )?;
+            let files = EnvFiles {
+                map: config.env.map.as_deref(),
+                rom: config.env.rom.as_deref(),
+            };
+            let env = make_env_from(&config.env.name, files, config.env.warmup)?;
             // A restarted actor goes on from its next episode with fresh draws, not the
             // ones its first start made.
             let first_episode = next_episodes.get(&(env_index as u32)).copied().unwrap_or(0);

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Makes this machine ready for the Atari domain and prints the ROM's path, for DTSIL_ROM:
+# cmake (which the `ale-sys` crate builds ALE with) through the system package manager when
+# it is missing, and `montezuma_revenge.bin` from PyPI's pinned `ale-py` wheel (only that
+# one file is kept) into the git-ignored cache, checked against its md5 (MONTEZUMA.md).
+# ALE knows a game by the ROM's file name, so the file keeps it.
+# DTSIL_CACHE overrides the cache root (default: .cache in the repository).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+ale_py=0.12.1
+rom_md5=3347a6dd59049b15a38394aa2dafa585
+dir="${DTSIL_CACHE:-$root/.cache}/atari-roms"
+rom="$dir/montezuma_revenge.bin"
+
+fail() { echo "error: $*" >&2; exit 1; }
+md5() { md5sum "$1" | cut -d' ' -f1; }
+
+if ! command -v cmake >/dev/null; then
+    if command -v apt-get >/dev/null && [[ "$(id -u)" == 0 ]]; then
+        echo "installing cmake (apt-get) for the ALE build" >&2
+        { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq cmake; } >/dev/null 2>&1 ||
+            fail "apt-get could not install cmake; connect this machine to Debian's package archive or install cmake yourself"
+    else
+        fail "cmake is needed to build ALE (the ale-sys crate); install it (Debian: apt-get install cmake) and run this again"
+    fi
+fi
+
+if [[ -f "$rom" && "$(md5 "$rom")" == "$rom_md5" ]]; then
+    echo "$rom"
+    exit 0
+fi
+command -v python3 >/dev/null || fail "python3 is needed to fetch the ale-py $ale_py wheel; install python3 with pip"
+
+mkdir -p "$dir"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+echo "fetching montezuma_revenge.bin (PyPI wheel ale-py==$ale_py) into $dir" >&2
+python3 -m pip download --quiet --no-deps --only-binary=:all: \
+    --python-version 3.11 --platform manylinux_2_28_x86_64 \
+    "ale-py==$ale_py" -d "$tmp" >"$tmp/pip.log" 2>&1 ||
+    fail "cannot download the wheel ale-py==$ale_py from PyPI ($(tail -n1 "$tmp/pip.log")); connect this machine to PyPI, or put montezuma_revenge.bin (md5 $rom_md5) in $dir"
+wheel="$(ls "$tmp"/ale_py-"$ale_py"-*.whl)"
+python3 - "$wheel" "$tmp/montezuma_revenge.bin" <<PYEOF ||
+import sys, zipfile
+with zipfile.ZipFile(sys.argv[1]) as wheel, open(sys.argv[2], "wb") as out:
+    out.write(wheel.read("ale_py/roms/montezuma_revenge.bin"))
+PYEOF
+    fail "the wheel $(basename "$wheel") holds no ale_py/roms/montezuma_revenge.bin; the pinned version's wheel changed on PyPI"
+got="$(md5 "$tmp/montezuma_revenge.bin")"
+[[ "$got" == "$rom_md5" ]] ||
+    fail "montezuma_revenge.bin from the wheel has md5 $got, expected $rom_md5; nothing was installed (a changed or corrupted download)"
+mv "$tmp/montezuma_revenge.bin" "$rom"
+echo "$rom"
