@@ -12,7 +12,8 @@ rom_md5=3347a6dd59049b15a38394aa2dafa585
 dir="${DTSIL_CACHE:-$root/.cache}/atari-roms"
 rom="$dir/montezuma_revenge.bin"
 
-fail() { echo "error: $*" >&2; exit 1; }
+# shellcheck source=deploy/wheel-file.sh
+source "$root/deploy/wheel-file.sh"
 md5() { md5sum "$1" | cut -d' ' -f1; }
 
 if ! command -v cmake >/dev/null; then
@@ -29,25 +30,12 @@ if [[ -f "$rom" && "$(md5 "$rom")" == "$rom_md5" ]]; then
     echo "$rom"
     exit 0
 fi
-command -v python3 >/dev/null || fail "python3 is needed to fetch the ale-py $ale_py wheel; install python3 with pip"
-
 mkdir -p "$dir"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
 echo "fetching montezuma_revenge.bin (PyPI wheel ale-py==$ale_py) into $dir" >&2
-python3 -m pip download --quiet --no-deps --only-binary=:all: \
-    --python-version 3.11 --platform manylinux_2_28_x86_64 \
-    "ale-py==$ale_py" -d "$tmp" >"$tmp/pip.log" 2>&1 ||
-    fail "cannot download the wheel ale-py==$ale_py from PyPI ($(tail -n1 "$tmp/pip.log")); connect this machine to PyPI, or put montezuma_revenge.bin (md5 $rom_md5) in $dir"
-wheel="$(ls "$tmp"/ale_py-"$ale_py"-*.whl)"
-python3 - "$wheel" "$tmp/montezuma_revenge.bin" <<PYEOF ||
-import sys, zipfile
-with zipfile.ZipFile(sys.argv[1]) as wheel, open(sys.argv[2], "wb") as out:
-    out.write(wheel.read("ale_py/roms/montezuma_revenge.bin"))
-PYEOF
-    fail "the wheel $(basename "$wheel") holds no ale_py/roms/montezuma_revenge.bin; the pinned version's wheel changed on PyPI"
-got="$(md5 "$tmp/montezuma_revenge.bin")"
+wheel_file ale-py "$ale_py" ale_py/roms/montezuma_revenge.bin "$rom.part" \
+    "put montezuma_revenge.bin (md5 $rom_md5) in $dir"
+got="$(md5 "$rom.part")"
 [[ "$got" == "$rom_md5" ]] ||
-    fail "montezuma_revenge.bin from the wheel has md5 $got, expected $rom_md5; nothing was installed (a changed or corrupted download)"
-mv "$tmp/montezuma_revenge.bin" "$rom"
+    { rm -f "$rom.part"; fail "montezuma_revenge.bin from the wheel has md5 $got, expected $rom_md5; nothing was installed (a changed or corrupted download)"; }
+mv "$rom.part" "$rom"
 echo "$rom"

@@ -10,7 +10,8 @@ lib_sha256=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 dir="${DTSIL_CACHE:-$root/.cache}/mujoco-$version/lib"
 lib="$dir/libmujoco.so.$version"
 
-fail() { echo "error: $*" >&2; exit 1; }
+# shellcheck source=deploy/wheel-file.sh
+source "$root/deploy/wheel-file.sh"
 sha() { sha256sum "$1" | cut -d' ' -f1; }
 
 if [[ -f "$lib" && "$(sha "$lib")" == "$lib_sha256" && -L "$dir/libmujoco.so" ]]; then
@@ -19,26 +20,14 @@ if [[ -f "$lib" && "$(sha "$lib")" == "$lib_sha256" && -L "$dir/libmujoco.so" ]]
 fi
 [[ "$(uname -m)" == x86_64 ]] ||
     fail "the pinned MuJoCo $version library is for x86_64 Linux, this machine is $(uname -m); put libmujoco.so.$version (and a libmujoco.so link to it) in $dir yourself"
-command -v python3 >/dev/null || fail "python3 is needed to fetch the MuJoCo $version wheel; install python3 with pip"
 
 mkdir -p "$dir"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
 echo "fetching MuJoCo $version (PyPI wheel mujoco==$version) into $dir" >&2
-python3 -m pip download --quiet --no-deps --only-binary=:all: \
-    --python-version 3.11 --platform manylinux_2_28_x86_64 \
-    "mujoco==$version" -d "$tmp" >"$tmp/pip.log" 2>&1 ||
-    fail "cannot download the wheel mujoco==$version from PyPI ($(tail -n1 "$tmp/pip.log")); connect this machine to PyPI, or put libmujoco.so.$version in $dir"
-wheel="$(ls "$tmp"/mujoco-"$version"-*.whl)"
-python3 - "$wheel" "$tmp/libmujoco.so.$version" <<PYEOF ||
-import sys, zipfile
-with zipfile.ZipFile(sys.argv[1]) as wheel, open(sys.argv[2], "wb") as out:
-    out.write(wheel.read("mujoco/libmujoco.so.$version"))
-PYEOF
-    fail "the wheel $(basename "$wheel") holds no mujoco/libmujoco.so.$version; the pinned version's wheel changed on PyPI"
-got="$(sha "$tmp/libmujoco.so.$version")"
+wheel_file mujoco "$version" "mujoco/libmujoco.so.$version" "$lib.part" \
+    "put libmujoco.so.$version in $dir"
+got="$(sha "$lib.part")"
 [[ "$got" == "$lib_sha256" ]] ||
-    fail "libmujoco.so.$version from the wheel has SHA-256 $got, expected $lib_sha256; nothing was installed (a changed or corrupted download)"
-mv "$tmp/libmujoco.so.$version" "$lib"
+    { rm -f "$lib.part"; fail "libmujoco.so.$version from the wheel has SHA-256 $got, expected $lib_sha256; nothing was installed (a changed or corrupted download)"; }
+mv "$lib.part" "$lib"
 ln -sf "libmujoco.so.$version" "$dir/libmujoco.so"
 echo "$dir"

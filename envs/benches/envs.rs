@@ -13,6 +13,18 @@ use std::hint::black_box;
 
 const STEPS: usize = 4096;
 
+/// Takes `actions` in `env`, resetting with the next seed whenever an episode ends.
+fn step_through(env: &mut dyn Env, actions: &[Action], seed: &mut u64) {
+    for &a in actions {
+        let t = env.step(a).expect("valid action");
+        if t.done {
+            *seed += 1;
+            env.reset(*seed);
+        }
+        black_box(t);
+    }
+}
+
 fn envs(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let actions: Vec<Action> = (0..STEPS)
@@ -39,16 +51,7 @@ fn envs(c: &mut Criterion) {
         let mut seed = 0;
         env.reset(seed);
         group.bench_function("step with seeded warm-up resets", |b| {
-            b.iter(|| {
-                for &a in &actions {
-                    let t = env.step(a).expect("valid action");
-                    if t.done {
-                        seed += 1;
-                        env.reset(seed);
-                    }
-                    black_box(t);
-                }
-            })
+            b.iter(|| step_through(env.as_mut(), &actions, &mut seed))
         });
         group.throughput(Throughput::Elements(1));
         group.bench_function("reset", |b| {
@@ -129,16 +132,7 @@ fn montezuma(c: &mut Criterion) {
         let mut seed = 0;
         env.reset(seed);
         group.bench_function(name, |b| {
-            b.iter(|| {
-                for &a in &actions {
-                    let t = env.step(a).expect("valid action");
-                    if t.done {
-                        seed += 1;
-                        env.reset(seed);
-                    }
-                    black_box(t);
-                }
-            })
+            b.iter(|| step_through(&mut env, &actions, &mut seed))
         });
     }
     group.finish();
