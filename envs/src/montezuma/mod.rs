@@ -111,25 +111,33 @@ pub fn room_place(room: u32) -> Option<(u32, u32)> {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Rules;
 
-/// The rooms of level 1 side by side, each a 9 × 9 grid of cells; the picture of every
-/// level's embeddings (a later level's cells fall on the same rooms).
+/// Canvas cells per room side: its 9 cells and a wall line after them, so the rooms'
+/// borders show.
+const ROOM_PITCH: usize = BINS as usize + 1;
+
+/// The rooms of level 1 side by side, each a 9 × 9 grid of cells walled off from its
+/// neighbours; the picture of every level's embeddings (a later level's cells fall on the
+/// same rooms).
 impl Canvas for Rules {
     fn size(&self) -> (usize, usize) {
-        let cells = BINS as usize;
-        (PYRAMID_WIDTH as usize * cells, PYRAMID.len() * cells)
+        (
+            PYRAMID_WIDTH as usize * ROOM_PITCH,
+            PYRAMID.len() * ROOM_PITCH,
+        )
     }
 
     fn tile(&self, x: usize, y: usize) -> Tile {
-        let cells = BINS as usize;
-        let (column, row) = ((x / cells) as u32, y / cells);
+        let (column, row) = ((x / ROOM_PITCH) as u32, y / ROOM_PITCH);
         let Some(&n) = PYRAMID.get(row) else {
             return Tile::Outside;
         };
         let indent = (PYRAMID_WIDTH - n) / 2;
-        if column >= indent && column < indent + n {
-            Tile::Floor
-        } else {
+        if column < indent || column >= indent + n {
             Tile::Outside
+        } else if x % ROOM_PITCH == BINS as usize || y % ROOM_PITCH == BINS as usize {
+            Tile::Wall
+        } else {
+            Tile::Floor
         }
     }
 
@@ -139,11 +147,11 @@ impl Canvas for Rules {
         };
         let (column, row) = room_place(u32::try_from(room).ok()?)?;
         let cell = |b: i32| usize::try_from(b).ok().filter(|&b| b < BINS as usize);
-        let cells = BINS as usize;
+        let last = BINS as usize - 1;
         // bin_y counts from the bottom; pictures count rows from the top.
         Some((
-            column as usize * cells + cell(bin_x)?,
-            row as usize * cells + cells - 1 - cell(bin_y)?,
+            column as usize * ROOM_PITCH + cell(bin_x)?,
+            row as usize * ROOM_PITCH + last - cell(bin_y)?,
         ))
     }
 }
@@ -262,9 +270,16 @@ mod tests {
         assert_eq!(room_place(24), None);
         let rules = Rules;
         let e = Embedding::new(&[0, 1, 0, 8, 0]).unwrap();
-        assert_eq!(rules.canvas().locate(&e), Some((36, 0)));
-        assert_eq!(rules.canvas().tile(36, 0), Tile::Floor);
+        assert_eq!(rules.canvas().locate(&e), Some((40, 0)));
+        assert_eq!(rules.canvas().tile(40, 0), Tile::Floor);
+        assert_eq!(
+            rules.canvas().tile(49, 0),
+            Tile::Wall,
+            "the border to room 2"
+        );
         assert_eq!(rules.canvas().tile(0, 0), Tile::Outside);
+        let e = Embedding::new(&[0, 23, 8, 0, 0]).unwrap();
+        assert_eq!(rules.canvas().locate(&e), Some((88, 38)));
         assert_eq!(
             rules.room(&Embedding::new(&[1, 5, 0, 0, 0]).unwrap()),
             Some(29)
