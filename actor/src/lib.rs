@@ -2,4 +2,5 @@
 //! stepped in lockstep by one batched policy, episodes to the buffer service, rollouts to the
 //! learner, weights from it.
 
+pub mod demos;
 pub mod run;

@@ -100,6 +100,11 @@ pub struct EpisodeHeader {
     pub round: Option<u64>,
 }
 
+/// The actor number the user's demonstrations (`dtsil-run --demos`) reach the buffer
+/// under: outside any run's actors, and fixed, so a continued run sending them again is
+/// refused by the buffer's ledger as the duplicates they are.
+pub const DEMO_ACTOR: u32 = 999_999;
+
 /// An episode: the start embedding e_0 and the steps after it, so that
 /// `embeddings()[t + 1]` is the state after `steps[t].action`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -18,7 +18,9 @@ pub mod run_folder;
 
 pub use codec::PROTOCOL_VERSION;
 pub use embedding::{Embedding, MAX_EMBEDDING_DIM};
-pub use episode::{Action, CONTINUOUS_DIMS, DemoMode, Episode, EpisodeHeader, Rejection, Step};
+pub use episode::{
+    Action, CONTINUOUS_DIMS, DEMO_ACTOR, DemoMode, Episode, EpisodeHeader, Rejection, Step,
+};
 pub use ipc::{Endpoint, IpcError};
 pub use messages::{
     ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,

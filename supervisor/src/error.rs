@@ -21,6 +21,9 @@ pub enum SupervisorError {
     /// The env cannot be made from the config (unknown name, malformed map).
     #[error("the config's env cannot be made: {0}")]
     Env(#[source] envs::EnvError),
+    /// The user's demonstrations could not be replayed or sent; the run is stopped.
+    #[error("the demonstrations of --demos: {why}")]
+    Demos { why: String },
     /// The env's policy needs its observation frames, which the learner does not train on.
     #[error(
         "env `{env}` needs a policy that sees its {h}×{w}×{c} observation frames (Appendix E's convolutional torso), which the learner does not have; `dtsil-actor replay --env {env}` steps the env itself",

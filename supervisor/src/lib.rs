@@ -37,6 +37,8 @@ pub struct Plan {
     pub config: ExperimentConfig,
     /// Where the project's binaries are.
     pub bin_dir: PathBuf,
+    /// The user's demonstrations, put in the buffer before the learner and actors start.
+    pub demos: Option<PathBuf>,
 }
 
 /// Runs `plan` to its end and writes `summary.json` and the curves into its run folder.
@@ -48,6 +50,11 @@ pub fn supervise(plan: &Plan) -> Result<Summary, SupervisorError> {
     let watched = (|| {
         for role in Role::all(plan.config.actors.count) {
             members.push(Member::start(plan, role)?);
+            if role == Role::Buffer
+                && let Some(demos) = &plan.demos
+            {
+                send_demos(plan, demos)?;
+            }
         }
         watch(plan, &mut members, &mut metrics)
     })();
@@ -79,6 +86,49 @@ fn prepare_run_folder(dir: &Path, config_text: &str) -> Result<(), SupervisorErr
     let path = dir.join(run_folder::CONFIG_FILE);
     fs::write(&path, config_text).map_err(|source| SupervisorError::Write { path, source })
 }
+
+/// `dtsil-actor demos`: the user's demonstrations replayed and in the buffer (its output
+/// in `demos.log`). A continued run sends them again, and the buffer's ledger refuses them
+/// as duplicates.
+fn send_demos(plan: &Plan, demos: &Path) -> Result<(), SupervisorError> {
+    let log = plan.run_dir.join(DEMOS_LOG);
+    let output = Command::new(plan.bin_dir.join("dtsil-actor"))
+        .arg("demos")
+        .args(["--run", plan.run.as_str(), "--config"])
+        .arg(plan.run_dir.join(run_folder::CONFIG_FILE))
+        .arg(demos)
+        .output()
+        .map_err(|source| SupervisorError::Start {
+            path: plan.bin_dir.join("dtsil-actor"),
+            source,
+        })?;
+    let text = [output.stdout.as_slice(), output.stderr.as_slice()].concat();
+    fs::write(&log, &text).map_err(|source| SupervisorError::Write {
+        path: log.clone(),
+        source,
+    })?;
+    if output.status.success() {
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        tracing::info!(
+            "{} demonstrations in the buffer (see {})",
+            stdout.lines().count(),
+            log.display()
+        );
+        return Ok(());
+    }
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let last = stderr
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("no message");
+    Err(SupervisorError::Demos {
+        why: last.trim_start_matches("error: ").to_owned(),
+    })
+}
+
+/// Where `send_demos` keeps what the replay printed.
+const DEMOS_LOG: &str = "demos.log";
 
 /// Polls the buffer once a second, restarts members that died and shows the progress
 /// until the run ends.

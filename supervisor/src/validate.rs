@@ -16,6 +16,7 @@ use std::path::Path;
 pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
     let text = config_text(&plan.config)?;
     check_env(&plan.config)?;
+    check_demos(plan.demos.as_deref())?;
     check_binaries(&plan.bin_dir)?;
     check_checkpoint(&plan.run_dir)?;
     Ok(text)
@@ -72,6 +73,19 @@ fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
             shape,
         }),
         None => Ok(()),
+    }
+}
+
+/// The demonstrations file can be read (`dtsil-actor demos` checks what it says).
+fn check_demos(demos: Option<&Path>) -> Result<(), SupervisorError> {
+    match demos.map(std::fs::File::open) {
+        Some(Err(e)) => Err(SupervisorError::Demos {
+            why: format!(
+                "cannot read {}: {e}; pass an existing file to --demos",
+                demos.unwrap_or(Path::new("")).display()
+            ),
+        }),
+        _ => Ok(()),
     }
 }
 

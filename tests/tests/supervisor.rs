@@ -97,3 +97,94 @@ fn member_logs_hold_no_terminal_colour_codes() {
     let left = processes_of(&run);
     assert!(left.is_empty(), "left running: {left}");
 }
+
+/// Key-Door-Treasure's best route (return 8) from the map's start, as a demonstrations file.
+const KDT_BEST: &str =
+    r#"[{"actions": [0,0,0,0,0,0,0,0,0,3,3,3,3,3,1,1,1,3,3,3,3,3,3,0,0,0,3,3]}]"#;
+
+/// The episodes of the user's demonstrations in a run's buffer log.
+fn demo_episodes(dir: &Path) -> Vec<serde_json::Value> {
+    dump(dir, usize::MAX)
+        .into_iter()
+        .filter(|e| e["header"]["actor"] == protocol::DEMO_ACTOR)
+        .collect()
+}
+
+#[test]
+fn demonstrations_are_in_the_buffer_before_training_and_once_in_a_continued_run() {
+    let run = unique_run("demos");
+    let scratch = scratch_dir(&run);
+    let dir = scratch.join("run");
+    let demos = scratch.join("demos.json");
+    fs::write(&demos, KDT_BEST).unwrap();
+    let demo_arg = demos.to_str().unwrap();
+    let start = ["--set", "env.warmup=0", "--demos", demo_arg];
+    let out = dtsil_run(&run, &dir, &[&start[..], &["--steps", "2000"]].concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let first = dump(&dir, 1);
+    assert_eq!(
+        first[0]["header"]["actor"],
+        protocol::DEMO_ACTOR,
+        "the demo comes first"
+    );
+    let rewards: f64 = first[0]["rewards"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_f64().unwrap())
+        .sum();
+    assert_eq!(rewards, 8.0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["best_return"], 8.0);
+    assert!(
+        fs::read_to_string(dir.join("demos.log"))
+            .unwrap()
+            .contains("demonstration 1: return 8 in 28 steps")
+    );
+    // The same command again continues the folder: the buffer refuses the second copy.
+    let out = dtsil_run(&run, &dir, &[&start[..], &["--steps", "4000"]].concat());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(demo_episodes(&dir).len(), 1);
+    let left = processes_of(&run);
+    assert!(left.is_empty(), "left running: {left}");
+}
+
+#[test]
+fn a_demonstration_the_env_refuses_stops_the_run_with_one_line() {
+    let run = unique_run("baddemo");
+    let scratch = scratch_dir(&run);
+    let dir = scratch.join("run");
+    let demos = scratch.join("demos.json");
+    // Key-Door-Treasure has actions 0..=4.
+    fs::write(&demos, r#"[{"actions": [0, 7]}]"#).unwrap();
+    let out = dtsil_run(
+        &run,
+        &dir,
+        &["--steps", "2000", "--demos", demos.to_str().unwrap()],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].contains("demonstration 1 of the file")
+            && lines[0].contains("action 7 is not valid here"),
+        "{err}"
+    );
+    let left = processes_of(&run);
+    assert!(left.is_empty(), "left running: {left}");
+    // A file that is not there is refused before anything starts.
+    let out = dtsil_run(&run, &dir, &["--demos", "/no/such/demos.json"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("/no/such/demos.json"), "{err}");
+}

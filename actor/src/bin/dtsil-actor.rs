@@ -25,6 +25,25 @@ enum Command {
     Replay(ReplayArgs),
     /// Act in a training run: step envs, follow demonstrations, send episodes and rollouts.
     Run(RunArgs),
+    /// Replay the user's demonstrations (a JSON array of {"actions": [...], "seed"?,
+    /// "noops"?, "start"?}) in the run's env and send them to its buffer service
+    /// (`dtsil-run --demos` does this before training starts).
+    Demos(DemosArgs),
+}
+
+#[derive(Args)]
+struct DemosArgs {
+    /// Run id (the iceoryx2 prefix of the run's services).
+    #[arg(long)]
+    run: protocol::RunId,
+    /// Experiment config (TOML): the env to replay in.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config value, e.g. `--set env.warmup=0` (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    overrides: Vec<String>,
+    /// The demonstrations file.
+    file: PathBuf,
 }
 
 #[derive(Args)]
@@ -134,6 +153,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Replay(args) => replay_command(args),
         Command::Run(args) => run_command(args),
+        Command::Demos(args) => demos_command(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -176,6 +196,26 @@ fn run_command(args: RunArgs) -> Result<(), String> {
             .map_err(|e| e.to_string())?;
     actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
         .map_err(|e| e.to_string())
+}
+
+fn demos_command(args: DemosArgs) -> Result<(), String> {
+    experiment::report::init_logging();
+    let config =
+        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)
+            .map_err(|e| e.to_string())?;
+    let demos = actor::demos::read(&args.file).map_err(|e| e.to_string())?;
+    let episodes = actor::demos::replay_all(&config, &demos).map_err(|e| e.to_string())?;
+    actor::demos::send(&args.run, &episodes).map_err(|e| e.to_string())?;
+    for (i, episode) in episodes.iter().enumerate() {
+        let total: f64 = episode.steps.iter().map(|s| f64::from(s.reward)).sum();
+        println!(
+            "demonstration {}: return {total} in {} steps, ending at {}",
+            i + 1,
+            episode.steps.len(),
+            episode.steps.last().map_or(episode.start, |s| s.embedding)
+        );
+    }
+    Ok(())
 }
 
 fn replay_command(args: ReplayArgs) -> Result<(), String> {

@@ -51,6 +51,10 @@ struct Cli {
     /// Run id (iceoryx2 prefix) [default: made from the run folder's name].
     #[arg(long)]
     run: Option<RunId>,
+    /// Demonstrations to start from: a JSON array of {"actions": [...], "seed"?, "noops"?,
+    /// "start"?}, each replayed in the env and put in the buffer before training starts.
+    #[arg(long, value_name = "FILE")]
+    demos: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -107,6 +111,7 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
         run_dir: run_dir.clone(),
         config,
         bin_dir,
+        demos: cli.demos.clone(),
     };
     let summary = supervise(&plan)?;
     eprintln!("{}", summary.to_json());
