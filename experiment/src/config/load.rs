@@ -157,10 +157,11 @@ mod tests {
                     assert_eq!(c.buffer.satisfactory_return, 11_600.0);
                 }
                 if path.ends_with("point_maze_b.toml") {
-                    // Table 2: lr 1e-4, Δt 8, β 0, satisfactory 12; §4.1: f(r) = r.
+                    // Table 2: lr 1e-4, Δt 8, satisfactory 12; §4.1: f(r) = r. β = 1
+                    // instead of Table 2's 0 (the config says why).
                     assert_eq!(c.env.name, "point-maze");
                     assert_eq!((c.ppo.lr, c.dtsil.delta_t), (1e-4, 8));
-                    assert_eq!((c.dtsil.sl_beta_start, c.dtsil.sl_beta_end), (0.0, 0.0));
+                    assert_eq!((c.dtsil.sl_beta_start, c.dtsil.sl_beta_end), (1.0, 1.0));
                     assert_eq!(c.buffer.satisfactory_return, 12.0);
                     assert_eq!(
                         c.dtsil.reward_shaping,
