@@ -461,7 +461,7 @@ fn replay_takes_montezumas_first_key_then_a_door_with_the_spec_embedding_at_ever
 
 #[cfg(feature = "atari")]
 #[test]
-fn montezuma_noops_move_the_game_and_mistakes_are_one_line_errors() {
+fn montezuma_noops_are_applied_and_mistakes_are_one_line_errors() {
     let first = |noops: &str| {
         let v = json(&dtsil_actor(&[
             "replay",
@@ -476,7 +476,21 @@ fn montezuma_noops_move_the_game_and_mistakes_are_one_line_errors() {
         v["steps"][0].clone()
     };
     assert_eq!(first("0")["embedding"], serde_json::json!([0, 1, 4, 7, 0]));
-    assert_eq!(first("30")["t"], 0, "no-op frames are not steps");
+    // The table's header says which no-op count the replay took.
+    let table = dtsil_actor(&[
+        "replay",
+        "--env",
+        "montezuma",
+        "--noops",
+        "30",
+        "--actions",
+        "0",
+    ]);
+    let header = String::from_utf8(table.stdout).unwrap();
+    assert!(
+        header.starts_with("montezuma: seed 0, warm-up 30 raw no-op frames"),
+        "{header}"
+    );
 
     let (code, message) = failure(&dtsil_actor(&[
         "replay",

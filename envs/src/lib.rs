@@ -137,6 +137,10 @@ pub enum EnvError {
     NoMap {
         env: &'static str,
     },
+    /// A ROM was named for a domain that runs none.
+    NoRom {
+        env: String,
+    },
 }
 
 impl fmt::Display for EnvError {
@@ -171,6 +175,10 @@ impl fmt::Display for EnvError {
                 f,
                 "env `{env}` has no map file; leave env.map (--map) unset and name the ROM with env.rom (--rom)"
             ),
+            EnvError::NoRom { env } => write!(
+                f,
+                "env `{env}` runs no ROM; leave env.rom (--rom) unset (it is for montezuma)"
+            ),
         }
     }
 }
@@ -183,6 +191,7 @@ impl std::error::Error for EnvError {
             EnvError::Rom(e) => Some(e),
             EnvError::UnknownEnv(_)
             | EnvError::NoMap { .. }
+            | EnvError::NoRom { .. }
             | EnvError::NotBuilt { .. }
             | EnvError::NoWarmup { .. }
             | EnvError::Simulator(_) => None,
@@ -337,6 +346,7 @@ pub fn make_env_from(
     warmup: Option<usize>,
 ) -> Result<Box<dyn Env>, EnvError> {
     check_warmup(name, warmup)?;
+    no_rom(name, files.rom)?;
     if name == montezuma::NAME {
         no_map(name, files.map)?;
         return montezuma_env(files.rom, warmup);
@@ -356,6 +366,7 @@ pub fn make_env_from(
 /// (a build without the env's feature refuses the env itself, which this cannot see).
 pub fn check_env(name: &str, files: EnvFiles, warmup: Option<usize>) -> Result<(), EnvError> {
     check_warmup(name, warmup)?;
+    no_rom(name, files.rom)?;
     if name == montezuma::NAME {
         no_map(name, files.map)?;
         return montezuma::rom::check(files.rom)
@@ -369,6 +380,16 @@ fn no_map(name: &str, map: Option<&Path>) -> Result<(), EnvError> {
     match map {
         Some(_) if name == montezuma::NAME => Err(EnvError::NoMap {
             env: montezuma::NAME,
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Only Atari runs a ROM.
+fn no_rom(name: &str, rom: Option<&Path>) -> Result<(), EnvError> {
+    match rom {
+        Some(_) if name != montezuma::NAME => Err(EnvError::NoRom {
+            env: name.to_owned(),
         }),
         _ => Ok(()),
     }

@@ -118,6 +118,7 @@ fn walking_off_the_ledge_loses_every_life_and_ends_the_game() {
         }
     }
     assert!(env.elapsed() < montezuma::TIME_LIMIT, "ended by game over");
+    assert!(lives_seen.len() >= 6, "lives seen: {lives_seen:?}");
     assert_eq!(&lives_seen[..6], &[6, 5, 4, 3, 2, 1]);
     // A lost life does not end the episode: six falls did.
     assert!(env.elapsed() > 6 * 20, "{} steps", env.elapsed());

@@ -160,6 +160,11 @@ mod tests {
         let error = check_env(&config).unwrap_err().to_string();
         assert!(error.contains("has no map file"), "{error}");
         config.env.map = None;
+        // A ROM means nothing to the other domains.
+        let mut grid = ExperimentConfig::default();
+        grid.env.rom = Some(rom.clone());
+        let error = check_env(&grid).unwrap_err().to_string();
+        assert!(error.contains("runs no ROM"), "{error}");
         // The good ROM (deploy/test.sh fetches it): only the policy is missing.
         config.env.rom = None;
         let error = check_env(&config).unwrap_err().to_string();

@@ -68,9 +68,14 @@ impl Ale {
         self.ale.as_ptr()
     }
 
-    /// One emulator frame with ALE action `action`; its reward.
+    /// One emulator frame with ALE action `action` (0..18); its reward.
     pub fn act(&mut self, action: u32) -> i32 {
-        // SAFETY: a live emulator; ALE checks the action id.
+        // ALE 0.6 ends the process on an id it does not know.
+        assert!(
+            action < super::ACTIONS,
+            "ALE action {action} is not one of the 18"
+        );
+        // SAFETY: a live emulator and a legal action id.
         unsafe { sys::act(self.ptr(), action as i32) }
     }
 

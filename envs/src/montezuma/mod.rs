@@ -12,7 +12,7 @@
 //! ([`bin`]) and k, the keys taken minus the doors opened (Appendix D).
 
 #[cfg(feature = "atari")]
-pub mod ale;
+mod ale;
 #[cfg(feature = "atari")]
 mod env;
 pub mod frames;

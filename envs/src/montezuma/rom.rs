@@ -67,10 +67,13 @@ pub fn check(path: Option<&Path>) -> Result<PathBuf, RomError> {
         path: path.clone(),
         problem,
     };
-    let bytes = std::fs::read(&path).map_err(|e| fail(RomProblem::Unreadable(e.to_string())))?;
-    if bytes.len() as u64 != SIZE {
-        return Err(fail(RomProblem::Size(bytes.len() as u64)));
+    let size = std::fs::metadata(&path)
+        .map_err(|e| fail(RomProblem::Unreadable(e.to_string())))?
+        .len();
+    if size != SIZE {
+        return Err(fail(RomProblem::Size(size)));
     }
+    let bytes = std::fs::read(&path).map_err(|e| fail(RomProblem::Unreadable(e.to_string())))?;
     let digest: String = Md5::digest(&bytes)
         .iter()
         .map(|b| format!("{b:02x}"))
