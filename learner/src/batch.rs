@@ -265,6 +265,9 @@ fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
         t,
         demo_features: vec![0.0; b * t * d * f],
         features: vec![0.0; b * t * f],
+        // The learner's policies read no observation yet (the supervisor refuses pixel
+        // domains), so there are no frames to carry.
+        frames: Vec::new(),
         reset: vec![false; b * t],
         h0: vec![0.0; b * layout.hidden],
         actions: vec![0; discrete],

@@ -49,8 +49,9 @@ pub enum LearnerError {
     )]
     CheckpointMismatch {
         path: PathBuf,
-        found: PolicyConfig,
-        needed: PolicyConfig,
+        // Boxed: the error stays small on every `Result`.
+        found: Box<PolicyConfig>,
+        needed: Box<PolicyConfig>,
     },
     #[error("cannot create run folder {}: {source}", path.display())]
     RunFolder {

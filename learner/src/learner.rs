@@ -84,8 +84,8 @@ pub fn run_learner(
             if *trainer.config() != pc {
                 return Err(LearnerError::CheckpointMismatch {
                     path: path.to_owned(),
-                    found: *trainer.config(),
-                    needed: pc,
+                    found: Box::new(*trainer.config()),
+                    needed: Box::new(pc),
                 });
             }
             tracing::info!(

@@ -3,7 +3,9 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use policy::{Inference, PolicyConfig, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer};
+use policy::{
+    Inference, Observation, PolicyConfig, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -32,6 +34,9 @@ fn batch(c: &PolicyConfig, b: usize, t: usize, rng: &mut ChaCha8Rng) -> Sequence
         t,
         demo_features,
         features: uniform(rng, b * t * f),
+        frames: (0..b * t * c.observation.map_or(0, |o| o.len()))
+            .map(|_| rng.random())
+            .collect(),
         reset,
         h0: vec![0.0; b * c.hidden],
         actions: (0..b * t)
@@ -128,5 +133,51 @@ fn training(cr: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, inference, training);
+/// The pixel policy at Atari's shapes: 6 embedding features, 18 actions, 84 × 84 × 4 frames
+/// through the convolutional torso.
+fn pixel_policy(cr: &mut Criterion) {
+    let c = PolicyConfig::categorical(6, 18).with_observation(Observation::ATARI);
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut group = cr.benchmark_group("pixel_policy");
+    group.sample_size(10);
+    let inf = Inference::new(&c, 1);
+    let chunk = uniform(&mut rng, c.demo_len * c.feature_dim);
+    let k = 16;
+    let demo = inf.encode_demo(&chunk, 1).repeat(k);
+    let h = uniform(&mut rng, k * c.hidden);
+    let x = uniform(&mut rng, k * c.feature_dim);
+    let frames: Vec<u8> = (0..k * Observation::ATARI.len())
+        .map(|_| rng.random())
+        .collect();
+    let mut out = StepOutput::default();
+    group.throughput(Throughput::Elements(k as u64));
+    group.bench_function("inference_step/16", |b| {
+        b.iter(|| inf.step_frames_into(&demo, &h, &x, black_box(&frames), k, &mut out))
+    });
+    let mut trainer = Trainer::new(&c, 1, PpoHyper::default());
+    let (b, t) = (8, 32);
+    let ppo = batch(&c, b, t, &mut rng);
+    let sl = batch(&c, 32, 8, &mut rng);
+    let targets = PpoTargets {
+        old_log_probs: vec![-(18f32.ln()); b * t],
+        advantages: uniform(&mut rng, b * t),
+        returns: uniform(&mut rng, b * t),
+        old_values: vec![0.0; b * t],
+        behaviour_weights: Vec::new(),
+    };
+    group.throughput(Throughput::Elements((b * t) as u64));
+    for shards in [1, 2] {
+        trainer.set_shards(shards);
+        group.bench_function(
+            format!("montezuma ppo {b}x{t} + sl 32x8, {shards} shards"),
+            |bench| bench.iter(|| black_box(trainer.step(Some((&ppo, &targets)), Some(&sl), 1.0))),
+        );
+    }
+    group.bench_function(format!("evaluate {b}x{t} (forward only)"), |bench| {
+        bench.iter(|| black_box(trainer.evaluate(&ppo)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, inference, training, pixel_policy);
 criterion_main!(benches);

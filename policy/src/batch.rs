@@ -13,6 +13,9 @@ pub struct SequenceBatch {
     pub demo_features: Vec<f32>,
     /// B × T × F: features of e_t.
     pub features: Vec<f32>,
+    /// B × T × C × H × W: the stacked frames o_t of a pixel policy (oldest first, 8-bit
+    /// grey); empty for a policy without observation.
+    pub frames: Vec<u8>,
     /// B × T: the agent GRU state is zeroed before step t (episode start, chunk switch).
     pub reset: Vec<bool>,
     /// B × hidden: agent GRU state before step 0 (ignored where `reset[b·T]` is set).
@@ -159,6 +162,11 @@ impl SequenceBatch {
                 n * c.demo_len * c.feature_dim,
             ),
             ("features", self.features.len(), n * c.feature_dim),
+            (
+                "frames",
+                self.frames.len(),
+                n * c.observation.map_or(0, |o| o.len()),
+            ),
             ("reset", self.reset.len(), n),
             ("h0", self.h0.len(), self.b * c.hidden),
             ("actions", self.actions.len(), discrete),
@@ -222,6 +230,7 @@ impl SequenceBatch {
             t: self.t,
             demo_features: cut(&self.demo_features, b, &range),
             features: cut(&self.features, b, &range),
+            frames: cut(&self.frames, b, &range),
             reset: cut(&self.reset, b, &range),
             h0: cut(&self.h0, b, &range),
             actions: cut(&self.actions, b, &range),

@@ -46,11 +46,40 @@ impl Head {
     }
 }
 
+/// The shape of o_t, the stacked frames a pixel policy reads besides e_≤t (Appendix E: on
+/// Atari, "the location information in e_≤t could not guide the agent" past skulls and
+/// lasers). Frames are 8-bit grey, stored channel-major: `channels` frames of
+/// `height` × `width` pixels, the oldest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Observation {
+    /// Frames in the stack (4 on Atari).
+    pub channels: usize,
+    /// Rows of a frame (84).
+    pub height: usize,
+    /// Columns of a frame (84).
+    pub width: usize,
+}
+
+impl Observation {
+    /// Atari's stack of the 4 most recent 84 × 84 grey frames (Table 3).
+    pub const ATARI: Observation = Observation {
+        channels: 4,
+        height: 84,
+        width: 84,
+    };
+
+    /// Bytes of one stacked observation.
+    pub fn len(&self) -> usize {
+        self.channels * self.height * self.width
+    }
+
+    /// Whether a stacked observation has no pixels (never, for a validated config).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// Sizes of the trajectory-conditioned policy of Appendix E.
-///
-/// The observation torso (the conv net over 84×84×4 frames that Atari needs) is not part of
-/// this network yet; when it comes it becomes another field here, and the weights format
-/// version goes up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PolicyConfig {
     /// Length of one embedding's float feature vector, the env's `feature_dim` (33 for
@@ -64,6 +93,9 @@ pub struct PolicyConfig {
     pub embed: usize,
     /// Units of each GRU, and of the attention layer (128).
     pub hidden: usize,
+    /// o_t for a pixel policy: its convolutional features join `[c_t, h_t]` before the head
+    /// (`crate::torso`). `None` on the domains whose embedding is all the policy needs.
+    pub observation: Option<Observation>,
 }
 
 impl PolicyConfig {
@@ -75,6 +107,15 @@ impl PolicyConfig {
             demo_len: 11,
             embed: 64,
             hidden: 128,
+            observation: None,
+        }
+    }
+
+    /// The same network reading `observation` through the convolutional torso as well.
+    pub fn with_observation(self, observation: Observation) -> Self {
+        PolicyConfig {
+            observation: Some(observation),
+            ..self
         }
     }
 
@@ -114,6 +155,9 @@ impl PolicyConfig {
                     "{name} = {value} is out of range"
                 )));
             }
+        }
+        if let Some(o) = self.observation {
+            crate::torso::check_shape(&o).map_err(crate::PolicyError::InvalidConfig)?;
         }
         Ok(())
     }

@@ -28,10 +28,10 @@ pub enum PolicyError {
     ChecksumMismatch,
     /// The weights are for a network of another shape.
     ConfigMismatch {
-        /// The engine's configuration.
-        expected: PolicyConfig,
+        /// The engine's configuration (boxed: the error stays small on every `Result`).
+        expected: Box<PolicyConfig>,
         /// The configuration stored in the bytes.
-        found: PolicyConfig,
+        found: Box<PolicyConfig>,
     },
     /// The stored configuration itself is unusable (zero or unknown sizes).
     InvalidConfig(String),
@@ -48,7 +48,7 @@ impl fmt::Display for PolicyError {
             }
             PolicyError::UnsupportedVersion { found, supported } => write!(
                 f,
-                "policy format version {found} is not supported (this build reads version {supported})"
+                "policy format version {found} is not supported (this build reads versions 1 to {supported})"
             ),
             PolicyError::Truncated { what } => {
                 write!(f, "policy bytes truncated while reading {what}")

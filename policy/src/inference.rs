@@ -5,7 +5,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use crate::{
     PolicyConfig, PolicyError, backend,
     network::{self, DemoEncoding, Net},
-    weights,
+    torso, weights,
 };
 
 /// What one agent step returns for K environments.
@@ -69,8 +69,8 @@ impl Inference {
         let (config, values) = weights::decode_weights(bytes)?;
         if config != self.config {
             return Err(PolicyError::ConfigMismatch {
-                expected: self.config,
-                found: config,
+                expected: Box::new(self.config),
+                found: Box::new(config),
             });
         }
         let net = Net::from_values(&config, values, &self.device);
@@ -135,7 +135,28 @@ impl Inference {
 
     /// [`Inference::step`] writing into `out`, whose vectors are reused across calls. Copy
     /// `out.h` into your own state buffer before the next call (`h.clone_from(&out.h)`).
+    ///
+    /// # Panics
+    /// As [`Inference::step`], and for a pixel policy (use [`Inference::step_frames_into`]).
     pub fn step_into(&self, demo: &[f32], h: &[f32], x: &[f32], k: usize, out: &mut StepOutput) {
+        self.step_frames_into(demo, h, x, &[], k, out);
+    }
+
+    /// [`Inference::step_into`] for a policy with or without observation: `frames` holds
+    /// env j's stacked o_t at j × [`crate::Observation::len`] (8-bit grey, oldest frame
+    /// first) for a pixel policy, nothing otherwise.
+    ///
+    /// # Panics
+    /// If a slice's length does not match `k` and the configuration.
+    pub fn step_frames_into(
+        &self,
+        demo: &[f32],
+        h: &[f32],
+        x: &[f32],
+        frames: &[u8],
+        k: usize,
+        out: &mut StepOutput,
+    ) {
         let c = &self.config;
         let (l, hid, a) = (c.demo_len, c.hidden, c.n_actions());
         assert_eq!(
@@ -167,7 +188,17 @@ impl Inference {
             TensorData::new(x.to_vec(), [k, c.feature_dim]),
             &self.device,
         );
-        let (head, h) = self.net.step(&enc, h, x);
+        let pixels = match c.observation {
+            Some(o) => Some(torso::pixels(frames, k, &o, &self.device)),
+            None => {
+                assert!(
+                    frames.is_empty(),
+                    "step: frames given to a policy without observation"
+                );
+                None
+            }
+        };
+        let (head, h) = self.net.step(&enc, h, x, pixels);
         // One read-back for everything the actor needs.
         let all = network::to_vec(Tensor::cat(vec![head, h], 1));
         let width = a + 1 + hid;

@@ -8,7 +8,8 @@
 //! Network: each embedding's features → dense 64 (ReLU) → a GRU of 128 over the demo chunk
 //! (h^g_0..h^g_m) and a separate GRU of 128 over the agent's own embeddings (h_t); Bahdanau
 //! attention of h_t over the h^g_i gives c_t; `[c_t, h_t]` → logits (or a Gaussian's means)
-//! and value.
+//! and value. A pixel policy (Atari) adds the Nature-DQN torso's 512 features of the
+//! stacked frames o_t to the head's input.
 //!
 //! The backend is burn's flex CPU backend; feature `ndarray` selects ndarray instead.
 
@@ -37,6 +38,7 @@ mod host;
 mod inference;
 mod loss;
 mod network;
+mod torso;
 mod train;
 mod weights;
 
@@ -44,7 +46,7 @@ pub use batch::{
     Objectives, PpoHyper, PpoTargets, SequenceBatch, SilHyper, SilTargets, TrainStats,
 };
 pub use categorical::log_prob;
-pub use config::{Head, PolicyConfig};
+pub use config::{Head, Observation, PolicyConfig};
 pub use error::PolicyError;
 pub use gaussian::gaussian_log_prob;
 pub use inference::{Inference, StepOutput};

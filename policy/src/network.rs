@@ -6,8 +6,12 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    Head, PolicyConfig, attention::bahdanau, attention_kernel::ChunkIndex, gru::Gru,
+    Head, PolicyConfig,
+    attention::bahdanau,
+    attention_kernel::ChunkIndex,
+    gru::Gru,
     gru_kernel::Resets,
+    torso::{self, Torso},
 };
 
 /// Scale of the policy logits' initial weights: near-uniform initial action distribution,
@@ -46,6 +50,25 @@ pub(crate) struct Net {
     pub head: Linear,
     /// A Gaussian head's log standard deviations `[1, D]`; `None` for a categorical head.
     pub log_std: Option<Tensor<2>>,
+    /// The convolutional features of o_t, for a pixel policy; their 512 columns follow
+    /// `[c_t, h_t]` in the head's input.
+    pub torso: Option<Torso>,
+}
+
+/// Which optional parts a parameter list holds, so it can be split back into a [`Net`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Layout {
+    log_std: bool,
+    torso: bool,
+}
+
+impl Layout {
+    pub fn of(c: &PolicyConfig) -> Layout {
+        Layout {
+            log_std: matches!(c.head, Head::Gaussian { .. }),
+            torso: c.observation.is_some(),
+        }
+    }
 }
 
 /// How a parameter tensor is initialised.
@@ -62,11 +85,18 @@ enum Init {
     Head {
         n_policy: usize,
     },
+    /// Glorot uniform from the fan-in + fan-out given, times √2 for the ReLU that follows
+    /// (the gain baselines gives its convolutional torso).
+    Relu {
+        fan: usize,
+    },
 }
 
-/// Name, shape and initialisation of every parameter, in storage order.
+/// Name, shape and initialisation of every parameter, in storage order: Appendix E's
+/// network, a Gaussian head's log-std, then the torso of a pixel policy.
 fn specs(c: &PolicyConfig) -> Vec<(&'static str, [usize; 2], Init)> {
     let (f, e, h, a) = (c.feature_dim, c.embed, c.hidden, c.n_actions());
+    let head_in = 2 * h + c.observation.map_or(0, |_| torso::FEATURES);
     let x = |block| Init::Xavier { block, scale: 1.0 };
     let mut specs = vec![
         ("embed.w", [f, e], x(e)),
@@ -83,12 +113,21 @@ fn specs(c: &PolicyConfig) -> Vec<(&'static str, [usize; 2], Init)> {
         ("att.w2", [h, h], x(h)),
         ("att.b", [1, h], Init::Zeros),
         ("att.v", [h, 1], x(1)),
-        ("head.w", [2 * h, a + 1], Init::Head { n_policy: a }),
+        ("head.w", [head_in, a + 1], Init::Head { n_policy: a }),
         ("head.b", [1, a + 1], Init::Zeros),
     ];
     if let Head::Gaussian { dims } = c.head {
         // σ = 1 at first, as baselines starts its continuous policies.
         specs.push(("head.log_std", [1, dims], Init::Zeros));
+    }
+    if let Some(o) = c.observation {
+        specs.extend(torso::specs(&o).into_iter().map(|(name, shape, fan)| {
+            (
+                name,
+                shape,
+                fan.map_or(Init::Zeros, |fan| Init::Relu { fan }),
+            )
+        }));
     }
     specs
 }
@@ -121,6 +160,7 @@ pub(crate) fn init_values(c: &PolicyConfig, seed: u64) -> Vec<Vec<f32>> {
                         xavier(n_policy) * POLICY_HEAD_SCALE
                     }
                     Init::Head { .. } => xavier(1),
+                    Init::Relu { fan } => std::f32::consts::SQRT_2 * (6.0 / fan as f32).sqrt(),
                 };
                 *slot = rng.random_range(-limit..limit);
             }
@@ -142,12 +182,25 @@ pub(crate) struct DemoEncoding {
 }
 
 impl Net {
-    /// Builds the network from tensors in storage order.
-    /// `t` holds 16 tensors for a categorical head, 17 (the log standard deviations last)
-    /// for a Gaussian one.
-    pub fn from_tensors(mut t: Vec<Tensor<2>>) -> Net {
-        assert!(t.len() == 16 || t.len() == 17, "parameter count");
-        let log_std = (t.len() == 17).then(|| t.pop().expect("counted"));
+    /// Which optional parts this network has.
+    pub fn layout(&self) -> Layout {
+        Layout {
+            log_std: self.log_std.is_some(),
+            torso: self.torso.is_some(),
+        }
+    }
+
+    /// Builds the network from tensors in storage order: the 16 of Appendix E's network,
+    /// then a Gaussian head's log standard deviations and a pixel policy's 8 torso tensors
+    /// where `layout` has them.
+    pub fn from_tensors(layout: Layout, mut t: Vec<Tensor<2>>) -> Net {
+        let expected = 16 + usize::from(layout.log_std) + 8 * usize::from(layout.torso);
+        assert_eq!(t.len(), expected, "parameter count");
+        let torso = layout.torso.then(|| {
+            let parts: [Tensor<2>; 8] = t.split_off(t.len() - 8).try_into().expect("8 split off");
+            Torso::from_tensors(parts)
+        });
+        let log_std = layout.log_std.then(|| t.pop().expect("counted"));
         let mut next = {
             t.reverse();
             move || t.pop().expect("parameter count checked")
@@ -182,6 +235,7 @@ impl Net {
             att_v,
             head,
             log_std,
+            torso,
         }
     }
 
@@ -200,6 +254,7 @@ impl Net {
             self.head.b.clone(),
         ]);
         v.extend(self.log_std.clone());
+        v.extend(self.torso.iter().flat_map(Torso::tensors));
         v
     }
 
@@ -210,7 +265,7 @@ impl Net {
             .zip(values)
             .map(|(shape, v)| Tensor::from_data(TensorData::new(v, shape), device))
             .collect();
-        Net::from_tensors(tensors)
+        Net::from_tensors(Layout::of(c), tensors)
     }
 
     /// Host copies of all parameters in storage order.
@@ -221,6 +276,7 @@ impl Net {
     /// The same parameters as gradient-tracked leaves on the autodiff backend.
     pub fn to_autodiff_leaves(&self) -> Net {
         Net::from_tensors(
+            self.layout(),
             self.tensors()
                 .into_iter()
                 .map(|t| t.autodiff().require_grad())
@@ -250,8 +306,15 @@ impl Net {
     }
 
     /// Appendix E's output from agent states `h` `[rows, H]`, row r reading chunk `chunks[r]`
-    /// of `demo`: `[rows, A + 1]`, logits then value.
-    pub fn head(&self, demo: &DemoEncoding, chunks: &ChunkIndex, h: Tensor<2>) -> Tensor<2> {
+    /// of `demo` and, for a pixel policy, observation r of `pixels` `[rows, C, H, W]`:
+    /// `[rows, A + 1]`, logits then value, from `[c_t, h_t]` and the torso's features.
+    pub fn head(
+        &self,
+        demo: &DemoEncoding,
+        chunks: &ChunkIndex,
+        h: Tensor<2>,
+        pixels: Option<Tensor<4>>,
+    ) -> Tensor<2> {
         let query = self.att_query.forward(h.clone());
         let (context, _) = bahdanau(
             demo.keys.clone(),
@@ -260,22 +323,36 @@ impl Net {
             query,
             self.att_v.clone(),
         );
-        self.head.forward(Tensor::cat(vec![context, h], 1))
+        let mut inputs = vec![context, h];
+        match (&self.torso, pixels) {
+            (Some(torso), Some(pixels)) => inputs.push(torso.forward(pixels)),
+            (None, None) => {}
+            (Some(_), None) => panic!("a pixel policy needs the observations"),
+            (None, Some(_)) => panic!("observations given to a policy without a torso"),
+        }
+        self.head.forward(Tensor::cat(inputs, 1))
     }
 
     /// One actor step: the agent GRU advances from `h` `[k, H]` on features `x` `[k, F]`,
-    /// then the head reads the new state, env j attending over chunk j of `demo`. Returns
-    /// (`[k, A + 1]`, new state).
-    pub fn step(&self, demo: &DemoEncoding, h: Tensor<2>, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    /// then the head reads the new state (and env j's observation in `pixels`, for a pixel
+    /// policy), env j attending over chunk j of `demo`. Returns (`[k, A + 1]`, new state).
+    pub fn step(
+        &self,
+        demo: &DemoEncoding,
+        h: Tensor<2>,
+        x: Tensor<2>,
+        pixels: Option<Tensor<4>>,
+    ) -> (Tensor<2>, Tensor<2>) {
         let gx = self.agent_gru.input_gates(self.embed(x));
         let h = self.agent_gru.sequence(gx, h, &Resets::none(1));
         let chunks = ChunkIndex::identity(h.dims()[0]);
-        (self.head(demo, &chunks, h.clone()), h)
+        (self.head(demo, &chunks, h.clone(), pixels), h)
     }
 
     /// The learner's view of `t` steps of `b` sequences: `x` `[t·b, F]` holds the features
     /// time-major (row t·b + j), `keep` the state resets before each step; row r reads chunk
-    /// `chunks[r]` of `demo`. Returns `[t·b, A + 1]`, time-major.
+    /// `chunks[r]` of `demo` and, for a pixel policy, observation r of `pixels`. Returns
+    /// `[t·b, A + 1]`, time-major.
     pub fn sequence(
         &self,
         demo: &DemoEncoding,
@@ -283,9 +360,11 @@ impl Net {
         h0: Tensor<2>,
         x: Tensor<2>,
         keep: &Resets,
+        pixels: Option<Tensor<4>>,
     ) -> Tensor<2> {
         let gx = self.agent_gru.input_gates(self.embed(x));
-        self.head(demo, chunks, self.agent_gru.sequence(gx, h0, keep))
+        let h = self.agent_gru.sequence(gx, h0, keep);
+        self.head(demo, chunks, h, pixels)
     }
 }
 

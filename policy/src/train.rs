@@ -231,7 +231,10 @@ impl Trainer {
             1.0
         };
         let params = self.net.tensors();
-        self.net = Net::from_tensors(self.adam.step(params, grads, hyper.lr, scale));
+        self.net = Net::from_tensors(
+            self.net.layout(),
+            self.adam.step(params, grads, hyper.lr, scale),
+        );
         stats
     }
 

@@ -5,7 +5,9 @@
 //! configuration before any tensor is read, so a corrupt length never drives an allocation.
 //!
 //! Weights: magic `DTSILPOL`, version u32, configuration (feature_dim, head kind, head size,
-//! demo_len, embed, hidden: six u32), tensor list, checksum u64.
+//! demo_len, embed, hidden, then the observation's channels, height and width, all 0 for a
+//! policy without one: nine u32), tensor list, checksum u64. Version 1 had no observation
+//! fields (six u32); it is still read, as a policy without observation.
 //!
 //! Checkpoint: magic `DTSILCKP`, version u32, hyper-parameters (lr f64; clip, value_coef,
 //! entropy_coef, max_grad_norm f32), Adam step count u64, length u64 + a complete weights
@@ -14,11 +16,14 @@
 //! A tensor list is a count u32 and, per parameter in storage order (see `network::specs`),
 //! rows u32, columns u32 and rows × columns f32 in row-major order.
 
-use crate::{Head, PolicyConfig, PolicyError, network};
+use crate::{Head, Observation, PolicyConfig, PolicyError, network};
 
 /// Version of the weights and checkpoint formats; bump it whenever the layout or the meaning
 /// of a stored tensor changes.
-pub const WEIGHTS_FORMAT_VERSION: u32 = 1;
+pub const WEIGHTS_FORMAT_VERSION: u32 = 2;
+
+/// The oldest version still read: version 1 is version 2 without the observation fields.
+const OLDEST_READ_VERSION: u32 = 1;
 
 /// First bytes of a weights blob.
 pub const WEIGHTS_MAGIC: [u8; 8] = *b"DTSILPOL";
@@ -70,6 +75,12 @@ impl Writer {
         self.u32(c.demo_len as u32);
         self.u32(c.embed as u32);
         self.u32(c.hidden as u32);
+        let o = c
+            .observation
+            .map_or([0; 3], |o| [o.channels, o.height, o.width]);
+        for side in o {
+            self.u32(side as u32);
+        }
     }
     /// A list of tensors: count, then for each its rows, columns and values.
     pub fn tensors(&mut self, shapes: &[[usize; 2]], values: &[Vec<f32>]) {
@@ -93,12 +104,17 @@ impl Writer {
 pub(crate) struct Reader<'a> {
     bytes: &'a [u8],
     pos: usize,
+    version: u32,
 }
 
 impl<'a> Reader<'a> {
     /// Checks magic and version and positions after them.
     pub fn open(bytes: &'a [u8], magic: [u8; 8], kind: &'static str) -> Result<Self, PolicyError> {
-        let mut r = Reader { bytes, pos: 0 };
+        let mut r = Reader {
+            bytes,
+            pos: 0,
+            version: WEIGHTS_FORMAT_VERSION,
+        };
         let found = r
             .take(8, "magic")
             .map_err(|_| PolicyError::BadMagic { expected: kind })?;
@@ -106,7 +122,8 @@ impl<'a> Reader<'a> {
             return Err(PolicyError::BadMagic { expected: kind });
         }
         let version = r.u32("format version")?;
-        if version != WEIGHTS_FORMAT_VERSION {
+        r.version = version;
+        if !(OLDEST_READ_VERSION..=WEIGHTS_FORMAT_VERSION).contains(&version) {
             return Err(PolicyError::UnsupportedVersion {
                 found: version,
                 supported: WEIGHTS_FORMAT_VERSION,
@@ -145,13 +162,28 @@ impl<'a> Reader<'a> {
         let size = self.u32("config")? as usize;
         let head = Head::from_tag(tag, size)
             .ok_or_else(|| PolicyError::InvalidConfig(format!("unknown head kind {tag}")))?;
-        let config = PolicyConfig {
+        let mut config = PolicyConfig {
             feature_dim,
             head,
             demo_len: self.u32("config")? as usize,
             embed: self.u32("config")? as usize,
             hidden: self.u32("config")? as usize,
+            observation: None,
         };
+        if self.version >= 2 {
+            let [channels, height, width] = [
+                self.u32("config")? as usize,
+                self.u32("config")? as usize,
+                self.u32("config")? as usize,
+            ];
+            if [channels, height, width] != [0; 3] {
+                config.observation = Some(Observation {
+                    channels,
+                    height,
+                    width,
+                });
+            }
+        }
         config.validate()?;
         Ok(config)
     }
@@ -220,4 +252,45 @@ pub fn decode_weights(bytes: &[u8]) -> Result<(PolicyConfig, Vec<Vec<f32>>), Pol
     let values = r.tensors(&config, "weights")?;
     r.finish()?;
     Ok((config, values))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `bytes` (version 2, no observation) rewritten as version 1 wrote them.
+    fn as_version_1(bytes: &[u8]) -> Vec<u8> {
+        // magic 8, version 4, six config fields 24, then the three observation fields.
+        let mut v1 = bytes[..8].to_vec();
+        v1.extend_from_slice(&1u32.to_le_bytes());
+        v1.extend_from_slice(&bytes[12..36]);
+        assert_eq!(&bytes[36..48], &[0u8; 12], "no observation");
+        v1.extend_from_slice(&bytes[48..bytes.len() - 8]);
+        let sum = fnv1a(&v1);
+        v1.extend_from_slice(&sum.to_le_bytes());
+        v1
+    }
+
+    #[test]
+    fn version_1_weights_still_load_as_a_policy_without_observation() {
+        let c = PolicyConfig::categorical(3, 5);
+        let values = network::init_values(&c, 4);
+        let v2 = encode_weights(&c, &values);
+        let (config, read) = decode_weights(&as_version_1(&v2)).expect("version 1 reads");
+        assert_eq!(config, c);
+        assert_eq!(read, values);
+    }
+
+    #[test]
+    fn an_observation_too_small_for_the_torso_is_refused() {
+        let c = PolicyConfig::categorical(3, 5).with_observation(Observation::ATARI);
+        let mut bytes = encode_weights(&c, &network::init_values(&c, 1));
+        // Height 84 → 20, below the torso's 36.
+        bytes[40..44].copy_from_slice(&20u32.to_le_bytes());
+        let body = bytes.len() - 8;
+        let sum = fnv1a(&bytes[..body]);
+        bytes[body..].copy_from_slice(&sum.to_le_bytes());
+        let e = decode_weights(&bytes).unwrap_err().to_string();
+        assert!(e.contains("20 × 84") && e.contains("36 × 36"), "{e}");
+    }
 }

@@ -5,8 +5,8 @@
 //! link burn once more each, which the build budget of the suite cannot spare.
 
 use policy::{
-    Inference, Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch,
-    SilHyper, SilTargets, StepOutput, TrainStats, Trainer, WEIGHTS_FORMAT_VERSION,
+    Inference, Objectives, Observation, PolicyConfig, PolicyError, PpoHyper, PpoTargets,
+    SequenceBatch, SilHyper, SilTargets, StepOutput, TrainStats, Trainer, WEIGHTS_FORMAT_VERSION,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -64,6 +64,9 @@ fn random_batch(c: &PolicyConfig, b: usize, t: usize, seed: u64) -> SequenceBatc
         t,
         demo_features,
         features: uniform(&mut rng, b * t * f, 1.0),
+        frames: (0..b * t * c.observation.map_or(0, |o| o.len()))
+            .map(|_| rng.random())
+            .collect(),
         reset,
         h0: uniform(&mut rng, b * c.hidden, 0.5),
         actions: (0..b * t)
@@ -103,8 +106,10 @@ fn replay(inf: &Inference, batch: &SequenceBatch) -> (Vec<f32>, Vec<f32>) {
     let mut h = batch.h0.clone();
     let mut demo = vec![0.0; b * c.demo_encoding_len()];
     let mut out = StepOutput::default();
+    let pixels = c.observation.map_or(0, |o| o.len());
     for step in 0..t {
         let mut x = Vec::new();
+        let mut frames = Vec::new();
         for seq in 0..b {
             let i = seq * t + step;
             let features = &batch.demo_features[i * chunk..(i + 1) * chunk];
@@ -118,8 +123,9 @@ fn replay(inf: &Inference, batch: &SequenceBatch) -> (Vec<f32>, Vec<f32>) {
                     .for_each(|v| *v = 0.0);
             }
             x.extend_from_slice(&batch.features[i * f..(i + 1) * f]);
+            frames.extend_from_slice(&batch.frames[i * pixels..(i + 1) * pixels]);
         }
-        inf.step_into(&demo, &h, &x, b, &mut out);
+        inf.step_frames_into(&demo, &h, &x, &frames, b, &mut out);
         for seq in 0..b {
             let i = seq * t + step;
             logits[i * a..(i + 1) * a].copy_from_slice(&out.policy[seq * a..(seq + 1) * a]);
@@ -188,6 +194,7 @@ fn a_reset_in_the_middle_of_a_sequence_restarts_the_agent_state() {
         t: 4,
         demo_features: batch.demo_features[4 * c.demo_len * 3..].to_vec(),
         features: batch.features[4 * 3..].to_vec(),
+        frames: Vec::new(),
         reset: vec![true, false, false, false],
         h0: vec![0.0; c.hidden],
         actions: batch.actions[4..].to_vec(),
@@ -809,6 +816,7 @@ fn ppo_raises_the_probability_of_the_advantageous_action() {
         t: 1,
         demo_features: vec![0.0; b * l * f],
         features: vec![0.5; b * f],
+        frames: Vec::new(),
         reset: vec![true; b],
         h0: vec![0.0; b * c.hidden],
         actions,
@@ -978,6 +986,7 @@ fn ppo_moves_the_gaussian_towards_the_advantageous_actions() {
         t: 1,
         demo_features: vec![0.0; b * l * f],
         features: vec![0.5; b * f],
+        frames: Vec::new(),
         reset: vec![true; b],
         h0: vec![0.0; b * c.hidden],
         actions: Vec::new(),
@@ -1024,4 +1033,107 @@ fn ppo_moves_the_gaussian_towards_the_advantageous_actions() {
         after[0] > before[0] + 0.3 && after[0] > 3.0 * after[1].abs(),
         "mean {before:?} → {after:?}"
     );
+}
+
+/// A pixel policy small enough for a debug build: 2 frames of 36 × 36, the smallest the
+/// torso takes.
+fn pixel_config() -> PolicyConfig {
+    config().with_observation(Observation {
+        channels: 2,
+        height: 36,
+        width: 36,
+    })
+}
+
+#[test]
+fn a_pixel_policy_is_the_same_for_actor_and_learner() {
+    let c = pixel_config();
+    let mut trainer = trainer_with_lr(&c, 12, 1e-3);
+    let batch = random_batch(&c, 4, 6, 31);
+    for i in 0..2 {
+        trainer.step(
+            Some((&batch, &random_targets(24, i))),
+            Some(&random_batch(&c, 3, 5, 200 + i)),
+            1.0,
+        );
+    }
+    let bytes = trainer.weights();
+    let inf = Inference::from_weights(&bytes).expect("weights load");
+    assert_eq!(inf.config(), &c);
+    let (logits, values) = trainer.evaluate(&batch);
+    let (actor_logits, actor_values) = replay(&inf, &batch);
+    assert_close(&actor_logits, &logits, 1e-4, "logits");
+    assert_close(&actor_values, &values, 1e-4, "values");
+
+    // The frames reach the output: other pixels, other logits.
+    let mut other = batch.clone();
+    other.frames.iter_mut().for_each(|p| *p = 255 - *p);
+    let (other_logits, _) = trainer.evaluate(&other);
+    assert!(
+        logits
+            .iter()
+            .zip(&other_logits)
+            .any(|(x, y)| (x - y).abs() > 1e-4),
+        "the frames change nothing"
+    );
+
+    // A checkpoint restores the torso with the rest.
+    let restored = Trainer::from_checkpoint(&trainer.checkpoint()).expect("checkpoint loads");
+    assert_eq!(restored.weights(), bytes);
+    // Weights of a policy without observation are refused by a pixel policy.
+    let mut plain = Inference::new(&c, 1);
+    let e = plain
+        .load_weights(&Trainer::new(&config(), 1, PpoHyper::default()).weights())
+        .unwrap_err();
+    assert!(matches!(e, PolicyError::ConfigMismatch { .. }), "{e}");
+}
+
+#[test]
+fn a_pixel_policy_learns_what_only_the_frames_tell() {
+    // Every step has the same embedding and demo; only the frames differ (dark or bright),
+    // and the demo's action follows them. Without the torso no policy can tell them apart.
+    let c = pixel_config();
+    let mut t = trainer_with_lr(&c, 8, 1e-3);
+    let (b, l, f, o) = (32, c.demo_len, c.feature_dim, c.observation.unwrap());
+    let bright: Vec<bool> = (0..b).map(|i| i % 2 == 0).collect();
+    let batch = SequenceBatch {
+        b,
+        t: 1,
+        demo_features: vec![0.0; b * l * f],
+        features: vec![0.5; b * f],
+        frames: bright
+            .iter()
+            .flat_map(|&on| vec![if on { 230 } else { 20 }; o.len()])
+            .collect(),
+        reset: vec![true; b],
+        h0: vec![0.0; b * c.hidden],
+        actions: bright.iter().map(|&on| if on { 1 } else { 3 }).collect(),
+        action_vectors: Vec::new(),
+        mask: vec![1.0; b],
+    };
+    let first = t.step(None, Some(&batch), 1.0);
+    assert!(first.sl_accuracy <= 0.5 + 1e-6, "{}", first.sl_accuracy);
+    let mut last = first;
+    for _ in 0..60 {
+        last = t.step(None, Some(&batch), 1.0);
+    }
+    assert_eq!(
+        last.sl_accuracy, 1.0,
+        "loss {} → {}",
+        first.sl_loss, last.sl_loss
+    );
+    let (logits, _) = t.evaluate(&batch);
+    let argmax = |row: &[f32]| (0..5).max_by(|&i, &j| row[i].total_cmp(&row[j])).unwrap();
+    assert_eq!(argmax(&logits[..5]), 1, "bright frame");
+    assert_eq!(argmax(&logits[5..10]), 3, "dark frame");
+}
+
+#[test]
+#[should_panic(expected = "frames")]
+fn a_pixel_batch_without_its_frames_is_refused() {
+    let c = pixel_config();
+    let mut t = Trainer::new(&c, 1, PpoHyper::default());
+    let mut batch = random_batch(&c, 2, 3, 1);
+    batch.frames.pop();
+    t.step(None, Some(&batch), 1.0);
 }

@@ -7,6 +7,7 @@ use crate::{
     attention_kernel::ChunkIndex,
     distribution::{ActionInputs, Distribution},
     gru_kernel::Resets,
+    torso,
 };
 
 /// A [`SequenceBatch`] as tensors, time-major (row t·B + b), with each distinct demo chunk
@@ -16,6 +17,8 @@ pub(super) struct Prepared {
     pub(super) t: usize,
     /// Features of every step, `[T·B, F]`.
     pub(super) features: Tensor<2>,
+    /// A pixel policy's observations of every step, `[T·B, C, H, W]` in [0, 1].
+    pub(super) pixels: Option<Tensor<4>>,
     h0: Tensor<2>,
     pub(super) keep: Resets,
     /// One encoding per distinct demo chunk.
@@ -137,10 +140,15 @@ pub(super) fn prepare(
             ActionInputs::Continuous(tensor2(action_vectors_host.clone(), [b * t, dims], device))
         }
     };
+    let pixels = c.observation.map(|o| {
+        let frames = time_major(&batch.frames, b, t, o.len());
+        torso::pixels(&frames, b * t, &o, device)
+    });
     Prepared {
         b,
         t,
         features: tensor2(time_major(&batch.features, b, t, f), [t * b, f], device),
+        pixels,
         h0: tensor2(batch.h0.clone(), [b, c.hidden], device),
         keep,
         demo,
@@ -161,6 +169,7 @@ pub(super) fn forward(net: &Net, c: &PolicyConfig, p: &Prepared) -> Output {
         p.h0.clone(),
         p.features.clone(),
         &p.keep,
+        p.pixels.clone(),
     );
     let (n, a) = (p.b * p.t, c.n_actions());
     let values = raw.clone().narrow(1, a, 1).reshape([n]);
