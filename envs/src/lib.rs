@@ -225,8 +225,9 @@ pub trait Domain: Send {
     /// [`Domain::feature_dim`].
     fn features(&self, embedding: &Embedding, out: &mut [f32]);
 
-    /// Shape (height, width, channels) of the observation o_t the policy's convolutional
-    /// torso needs (Atari: 84×84×4), or `None` when the embedding is all the policy sees.
+    /// Shape (channels, height, width) of the observation o_t the policy's convolutional
+    /// torso needs (Atari: 4 frames of 84 × 84), or `None` when the embedding is all the
+    /// policy sees.
     fn observation_shape(&self) -> Option<[usize; 3]> {
         None
     }
@@ -251,9 +252,11 @@ pub trait Domain: Send {
 /// A new env stands at its map's start with no warm-up taken; call [`Env::reset`] to begin
 /// an episode.
 pub trait Env: Domain {
-    /// Writes o_t; only meaningful when [`Domain::observation_shape`] is `Some`, and then
-    /// `out.len()` must be the product of the shape.
-    fn write_observation(&self, out: &mut [f32]) {
+    /// Writes o_t as 8-bit grey frames, channel-major with the oldest frame first (the
+    /// newest is the last `height × width` bytes); only meaningful when
+    /// [`Domain::observation_shape`] is `Some`, and then `out.len()` must be the product of
+    /// the shape.
+    fn write_observation(&self, out: &mut [u8]) {
         debug_assert!(out.is_empty(), "this env has no observation tensor");
     }
 

@@ -129,11 +129,10 @@ fn the_observation_is_four_84_by_84_grey_frames() {
     let mut env = env();
     env.fix_noops(0);
     env.reset(0);
-    assert_eq!(env.observation_shape(), Some([84, 84, 4]));
-    let mut o = vec![0.0; 84 * 84 * 4];
+    assert_eq!(env.observation_shape(), Some([4, 84, 84]));
+    let mut o = vec![0u8; 4 * 84 * 84];
     env.write_observation(&mut o);
-    assert!(o.iter().all(|v| (0.0..=1.0).contains(v)));
-    let channel = |o: &[f32], c: usize| o.iter().skip(c).step_by(4).copied().collect::<Vec<_>>();
+    let channel = |o: &[u8], c: usize| o[c * 84 * 84..(c + 1) * 84 * 84].to_vec();
     assert_eq!(
         channel(&o, 0),
         channel(&o, 3),
@@ -148,6 +147,11 @@ fn the_observation_is_four_84_by_84_grey_frames() {
         channel(&o, 0),
         channel(&o, 3),
         "Joe moved between the oldest and newest"
+    );
+    assert_eq!(
+        channel(&o, 3),
+        env.newest_frame(),
+        "the newest frame is last"
     );
 }
 

@@ -15,6 +15,8 @@ pub struct Layout {
     pub hidden: usize,
     /// The policy's head: which kind of action a step holds.
     pub head: Head,
+    /// A pixel policy's observation: every step of a segment carries its stack.
+    pub observation: Option<policy::Observation>,
 }
 
 impl Layout {
@@ -25,6 +27,7 @@ impl Layout {
             demo_len: c.demo_len,
             hidden: c.hidden,
             head: c.head,
+            observation: c.observation,
         }
     }
 
@@ -138,6 +141,7 @@ pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> 
     if let Some(a) = s.actions.iter().find(|a| !layout.fits(a)) {
         return Err(format!("action {a:?} is not one the policy's head takes"));
     }
+    check_frames(s, layout)?;
     let finite = s
         .features
         .iter()
@@ -148,6 +152,32 @@ pub fn check_segment(s: &RolloutSegment, layout: &Layout) -> Result<(), String> 
         return Err("NaN or infinite values".into());
     }
     Ok(())
+}
+
+/// A segment's frames: one stack of the policy's observation per step, or none at all for a
+/// policy without observation.
+fn check_frames(s: &RolloutSegment, layout: &Layout) -> Result<(), String> {
+    let f = &s.frames;
+    match layout.observation {
+        None if f.is_empty() && f.bytes.is_empty() => Ok(()),
+        None => Err("frames for a policy that reads no observation".into()),
+        Some(o) => {
+            if (f.frame_len as usize, f.stack as usize) != (o.height * o.width, o.channels) {
+                return Err(format!(
+                    "frames of {} bytes in stacks of {}, the policy reads {} of {} × {}",
+                    f.frame_len, f.stack, o.channels, o.height, o.width
+                ));
+            }
+            if f.len() != s.actions.len() {
+                return Err(format!(
+                    "frames for {} steps of {}",
+                    f.len(),
+                    s.actions.len()
+                ));
+            }
+            f.stacks().map(|_| ())
+        }
+    }
 }
 
 /// B segments padded to the longest, batch-major, with PPO targets: the ratio's centre is
@@ -191,10 +221,16 @@ pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> Seque
     let mut batch = empty_batch(segments.len(), t, layout);
     for (i, s) in segments.iter().enumerate() {
         batch.h0[i * layout.hidden..(i + 1) * layout.hidden].copy_from_slice(&s.h0);
+        // Checked on arrival (check_segment): every step has its stack.
+        let stacks = s.frames.stacks().unwrap_or_default();
+        let pixels = layout.observation.map_or(0, |o| o.len());
         for step in 0..s.len() {
             let at = i * t + step;
             batch.features[at * f..(at + 1) * f]
                 .copy_from_slice(&s.features[step * f..(step + 1) * f]);
+            if let Some(stack) = stacks.get(step) {
+                batch.frames[at * pixels..(at + 1) * pixels].copy_from_slice(stack);
+            }
             batch.demo_features[at * d * f..(at + 1) * d * f]
                 .copy_from_slice(&s.chunks[s.chunk[step] as usize]);
             batch.reset[at] = s.reset[step];
@@ -209,7 +245,15 @@ pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> Seque
 /// trajectory exactly, so at step i it stands at the window's i-th embedding, its GRU was
 /// reset at the window start (a chunk start), and the chunk in force is the window's first
 /// m + 1 embeddings (zero rows past the trajectory's end); the target is the stored action.
+///
+/// # Panics
+/// For a pixel policy: buffer windows carry no frames (the supervisor runs no algorithm
+/// with an SL term on a pixel env).
 pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> SequenceBatch {
+    assert!(
+        layout.observation.is_none(),
+        "buffer windows carry no frames for a pixel policy's SL term"
+    );
     let b = windows.len();
     let t = windows
         .iter()
@@ -265,9 +309,7 @@ fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
         t,
         demo_features: vec![0.0; b * t * d * f],
         features: vec![0.0; b * t * f],
-        // The learner's policies read no observation yet (the supervisor refuses pixel
-        // domains), so there are no frames to carry.
-        frames: Vec::new(),
+        frames: vec![0; b * t * layout.observation.map_or(0, |o| o.len())],
         reset: vec![false; b * t],
         h0: vec![0.0; b * layout.hidden],
         actions: vec![0; discrete],
@@ -287,6 +329,7 @@ mod tests {
         demo_len: 11,
         hidden: 4,
         head: Head::Categorical { n_actions: 5 },
+        observation: None,
     };
 
     fn segment(n: usize) -> RolloutSegment {
@@ -295,6 +338,7 @@ mod tests {
             h0: vec![0.5; 4],
             chunks: vec![vec![1.0; 33], vec![2.0; 33]],
             features: (0..n * 3).map(|v| v as f32).collect(),
+            frames: protocol::FrameSequence::default(),
             embeddings: (0..n as i32)
                 .map(|t| Embedding::new(&[t, 0, 0]).unwrap())
                 .collect(),
@@ -361,6 +405,56 @@ mod tests {
         assert!((targets.behaviour_weights[0] - (third + 1.0).exp()).abs() < 1e-5);
         assert_eq!(targets.behaviour_weights[1], 1.2);
         assert_eq!(targets.behaviour_weights[4], 0.0, "padding");
+    }
+
+    #[test]
+    fn a_pixel_policys_segments_bring_every_steps_stack() {
+        // 2 frames of 36 × 36 per stack; step t's newest frame is filled with t + 1.
+        let o = policy::Observation {
+            channels: 2,
+            height: 36,
+            width: 36,
+        };
+        let layout = Layout {
+            observation: Some(o),
+            ..LAYOUT
+        };
+        let frame = |v: u8| vec![v; 36 * 36];
+        let mut s = segment(3);
+        s.frames = protocol::FrameSequence::new(36 * 36, 2);
+        // The episode starts with its first frame twice, then each step shifts one in.
+        let stacks: Vec<Vec<u8>> = (0..3u8)
+            .map(|t| [frame(t.max(1)), frame(t + 1)].concat())
+            .collect();
+        for stack in &stacks {
+            s.frames.push(stack);
+        }
+        assert_eq!(s.frames.bytes.len(), 4 * 36 * 36, "each frame carried once");
+        check_segment(&s, &layout).unwrap();
+        let batch = segment_sequences(&[&s], &layout);
+        assert_eq!(
+            batch.frames,
+            stacks.concat(),
+            "each step's stack, step after step"
+        );
+
+        // Frames of another shape, for too few steps, or for a policy without observation.
+        let mut other = s.clone();
+        other.frames.frame_len = 84 * 84;
+        assert!(
+            check_segment(&other, &layout)
+                .unwrap_err()
+                .contains("stacks of 2")
+        );
+        let mut short = s.clone();
+        short.frames.whole.pop();
+        assert!(
+            check_segment(&short, &layout)
+                .unwrap_err()
+                .contains("frames for 2 steps")
+        );
+        assert!(check_segment(&s, &LAYOUT).is_err());
+        assert!(check_segment(&segment(3), &layout).is_err());
     }
 
     #[test]

@@ -48,7 +48,30 @@ pub fn policy_config(config: &ExperimentConfig, env: &dyn Domain) -> PolicyConfi
         }
     };
     pc.demo_len = config.dtsil.demo_len + 1;
+    if let Some([channels, height, width]) = env.observation_shape() {
+        pc = pc.with_observation(policy::Observation {
+            channels,
+            height,
+            width,
+        });
+    }
     pc
+}
+
+/// The policy's shape in words, for the log.
+fn describe(pc: &PolicyConfig) -> String {
+    let head = match pc.head {
+        policy::Head::Categorical { n_actions } => format!("{n_actions} actions"),
+        policy::Head::Gaussian { dims } => format!("a Gaussian over {dims} components"),
+    };
+    let pixels = match pc.observation {
+        Some(o) => format!(
+            ", observation {} × {} × {} through the convolutional torso",
+            o.channels, o.height, o.width
+        ),
+        None => String::new(),
+    };
+    format!("{} features per embedding, {head}{pixels}", pc.feature_dim)
 }
 
 /// Runs the learner of `run` until a termination signal; `resume` continues from a
@@ -65,6 +88,11 @@ pub fn run_learner(
     })?;
     let env = make_domain(&config.env.name, config.env.map.as_deref())?;
     let pc = policy_config(&config, env.as_ref());
+    if pc.observation.is_some() && config.trains_sl() {
+        return Err(LearnerError::PixelSl {
+            env: config.env.name.clone(),
+        });
+    }
     let hyper = PpoHyper {
         lr: config.ppo.lr,
         clip: config.ppo.clip,
@@ -145,13 +173,14 @@ pub fn run_learner(
     };
     learner.publish()?;
     tracing::info!(
-        "learner of run '{run}' is up ({} mode), weights version {} published",
+        "learner of run '{run}' is up ({} mode), weights version {} published; policy: {}",
         if learner.config.run.sync {
             "sync"
         } else {
             "async"
         },
-        learner.state.updates
+        learner.state.updates,
+        describe(&pc)
     );
 
     let batch_segments = learner.config.ppo.batch_segments;
@@ -440,6 +469,7 @@ mod tests {
             demo_len: 1,
             hidden: 2,
             head: policy::Head::Categorical { n_actions: 5 },
+            observation: None,
         };
         let config = ExperimentConfig::default();
         let replay = open_replay(&config, &layout, Some(&checkpoint));

@@ -28,7 +28,7 @@ pub const REPLAY_FILE: &str = "sil_replay.bin";
 const KIND: &str = "the PPO+SIL replay";
 const MAGIC: &[u8; 8] = b"DTSILSIL";
 /// The replay file's format version (its body is the postcard of [`RolloutSegment`]s).
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Keeps a never-drawn priority above zero, so every stored segment can be drawn again once
 /// the value function has moved.
@@ -328,6 +328,7 @@ mod tests {
         demo_len: 1,
         hidden: 2,
         head: policy::Head::Categorical { n_actions: 5 },
+        observation: None,
     };
 
     /// A segment of env 0 with these rewards and dones, every value 0.
@@ -338,6 +339,7 @@ mod tests {
             h0: vec![0.0; 2],
             chunks: vec![vec![0.0]],
             features: (0..n).map(|t| t as f32).collect(),
+            frames: protocol::FrameSequence::default(),
             embeddings: vec![protocol::Embedding::new(&[0]).unwrap(); n],
             chunk: vec![0; n],
             reset: vec![false; n],

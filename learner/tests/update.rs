@@ -40,6 +40,7 @@ fn segment(c: &PolicyConfig, env: u32, n: usize, seed: u64) -> RolloutSegment {
             (0..chunk_len).map(|_| rng.random()).collect(),
         ],
         features: (0..n * c.feature_dim).map(|_| rng.random()).collect(),
+        frames: protocol::FrameSequence::default(),
         embeddings: (0..n)
             .map(|t| Embedding::new(&[env as i32, t as i32]).unwrap())
             .collect(),

@@ -9,6 +9,7 @@ pub mod codec;
 pub mod embedding;
 pub mod episode;
 pub mod framed;
+pub mod frames;
 pub mod ipc;
 pub mod messages;
 pub mod metrics;
@@ -21,6 +22,7 @@ pub use embedding::{Embedding, MAX_EMBEDDING_DIM};
 pub use episode::{
     Action, CONTINUOUS_DIMS, DEMO_ACTOR, DemoMode, Episode, EpisodeHeader, Rejection, Step,
 };
+pub use frames::FrameSequence;
 pub use ipc::{Endpoint, IpcError};
 pub use messages::{
     ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,

@@ -16,6 +16,8 @@ pub struct RolloutSegment {
     pub chunks: Vec<Vec<f32>>,
     /// Per step: the features of e_t (F floats each, concatenated).
     pub features: Vec<f32>,
+    /// Per step, for a pixel env: o_t, each frame carried once (empty otherwise).
+    pub frames: crate::FrameSequence,
     /// Per step: e_t itself, for the count bonus 1/sqrt(N(e_t)) of the EXP variants.
     pub embeddings: Vec<crate::Embedding>,
     /// Per step: index into `chunks`.

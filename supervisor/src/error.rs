@@ -24,12 +24,11 @@ pub enum SupervisorError {
     /// The user's demonstrations could not be replayed or sent; the run is stopped.
     #[error("the demonstrations of --demos: {why}")]
     Demos { why: String },
-    /// The env's policy needs its observation frames, which the learner does not train on.
+    /// The env's policy reads frames, and the buffer's SL windows carry none.
     #[error(
-        "env `{env}` needs a policy that sees its {h}×{w}×{c} observation frames (Appendix E's convolutional torso), which the learner does not have; `dtsil-actor replay --env {env}` steps the env itself",
-        h = shape[0], w = shape[1], c = shape[2]
+        "env `{env}`'s policy reads its observation frames, and the buffer's trajectories (Eq. 3's SL term) carry none: run it with --algo ppo, ppo-exp or ppo-sil, or DTSIL without the SL term (--set dtsil.sl_beta_start=0.0 --set dtsil.sl_beta_end=0.0)"
     )]
-    NeedsPixelPolicy { env: String, shape: [usize; 3] },
+    PixelSl { env: String },
     #[error("cannot find the folder of this executable, where the member binaries are: {0}")]
     BinDir(std::io::Error),
     /// A member binary is not next to `dtsil-run`.

@@ -369,6 +369,7 @@ const ROLLOUT_LAYOUT: Layout = Layout {
     demo_len: 2,
     hidden: 4,
     head: policy::Head::Categorical { n_actions: 5 },
+    observation: None,
 };
 
 /// A segment of `n` steps that fits [`ROLLOUT_LAYOUT`], its episode ending at the last one.
@@ -382,6 +383,7 @@ fn segment(n: usize) -> RolloutSegment {
         h0: vec![0.0; 4],
         chunks: vec![vec![0.5; 6]],
         features: vec![0.25; 3 * n],
+        frames: protocol::FrameSequence::default(),
         embeddings: vec![e(&[1, 2, 0]); n],
         chunk: vec![0; n],
         reset: vec![false; n],

@@ -36,6 +36,14 @@ pub enum ActorError {
         env: String,
     },
     #[error(
+        "the learner's policy reads observation {expected:?} (channels, height, width) but env {env} gives {found:?}: start the learner with the same config"
+    )]
+    ObservationMismatch {
+        expected: Option<[usize; 3]>,
+        found: Option<[usize; 3]>,
+        env: String,
+    },
+    #[error(
         "the learner's policy has a {head:?} head but env {env} takes {space:?}: start the learner with the same config"
     )]
     HeadMismatch {

@@ -32,22 +32,41 @@ pub fn encode_pending(inference: &Inference, slots: &mut [Slot], feature_dim: us
     }
 }
 
-/// The batched forward pass's inputs: features of e_t, GRU states, demo encodings.
+/// The batched forward pass's inputs: features of e_t, GRU states, demo encodings and, for
+/// a pixel policy, the stacked frames o_t.
 pub struct BatchInputs {
     pub x: Vec<f32>,
     pub h: Vec<f32>,
     pub demo: Vec<f32>,
+    /// K stacks of [`BatchInputs::observation_len`] bytes; empty without observation.
+    pub frames: Vec<u8>,
+    pub observation_len: usize,
     pub out: policy::StepOutput,
 }
 
 impl BatchInputs {
-    pub fn new(k: usize, feature_dim: usize, hidden: usize, encoding_len: usize) -> Self {
+    /// Inputs for `k` envs; `observation_len` is the bytes of one stacked o_t (0 for a policy
+    /// without observation).
+    pub fn new(
+        k: usize,
+        feature_dim: usize,
+        hidden: usize,
+        encoding_len: usize,
+        observation_len: usize,
+    ) -> Self {
         Self {
             x: vec![0.0; k * feature_dim],
             h: vec![0.0; k * hidden],
             demo: vec![0.0; k * encoding_len],
+            frames: vec![0; k * observation_len],
+            observation_len,
             out: policy::StepOutput::default(),
         }
+    }
+
+    /// Env `i`'s o_t as the last forward pass saw it.
+    pub fn observation(&self, i: usize) -> &[u8] {
+        &self.frames[i * self.observation_len..(i + 1) * self.observation_len]
     }
 
     /// Lays the slots' inputs out and runs the policy on them (chunks that changed are
@@ -69,8 +88,20 @@ impl BatchInputs {
             }
             self.demo[i * encoding_len..(i + 1) * encoding_len]
                 .copy_from_slice(&slot.demo_encoding);
+            let o = self.observation_len;
+            if o > 0 {
+                slot.env
+                    .write_observation(&mut self.frames[i * o..(i + 1) * o]);
+            }
         }
-        inference.step_into(&self.demo, &self.h, &self.x, slots.len(), &mut self.out);
+        inference.step_frames_into(
+            &self.demo,
+            &self.h,
+            &self.x,
+            &self.frames,
+            slots.len(),
+            &mut self.out,
+        );
     }
 }
 

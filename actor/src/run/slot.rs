@@ -168,6 +168,12 @@ impl Slot {
             RolloutSegment {
                 env: env_index,
                 h0,
+                frames: match self.env.observation_shape() {
+                    Some([channels, height, width]) => {
+                        protocol::FrameSequence::new(height * width, channels)
+                    }
+                    None => protocol::FrameSequence::default(),
+                },
                 ..RolloutSegment::default()
             },
         )

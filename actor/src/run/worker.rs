@@ -155,6 +155,17 @@ impl<'a> Actor<'a> {
                 env: config.env.name.clone(),
             });
         }
+        let shape = slots[0].env.observation_shape();
+        let reads = policy_config
+            .observation
+            .map(|o| [o.channels, o.height, o.width]);
+        if shape != reads {
+            return Err(ActorError::ObservationMismatch {
+                expected: reads,
+                found: shape,
+                env: config.env.name.clone(),
+            });
+        }
         let action_space = slots[0].env.action_space();
         let fits = match (action_space, policy_config.head) {
             (ActionSpace::Discrete { n }, policy::Head::Categorical { n_actions }) => {
@@ -185,6 +196,7 @@ impl<'a> Actor<'a> {
                 feature_dim,
                 policy_config.hidden,
                 policy_config.demo_encoding_len(),
+                policy_config.observation.map_or(0, |o| o.len()),
             ),
             slots,
             rules,
@@ -272,6 +284,9 @@ impl<'a> Actor<'a> {
                 seg.features
                     .extend_from_slice(&self.inputs.x[i * feature_dim..(i + 1) * feature_dim]);
                 seg.embeddings.push(embedding);
+                if self.inputs.observation_len > 0 {
+                    seg.frames.push(self.inputs.observation(i));
+                }
                 seg.chunk.push(chunk);
                 seg.reset.push(slot.reset_next);
                 seg.actions.push(action);

@@ -182,7 +182,7 @@ impl Domain for Montezuma {
 }
 
 impl Env for Montezuma {
-    fn write_observation(&self, out: &mut [f32]) {
+    fn write_observation(&self, out: &mut [u8]) {
         self.progress.stack.write(out);
     }
 

@@ -145,13 +145,11 @@ impl FrameStack {
         &self.frames[at * FRAME..(at + 1) * FRAME]
     }
 
-    /// o_t as 84 × 84 × 4 floats in 0..=1, channel last (oldest frame first).
-    pub fn write(&self, out: &mut [f32]) {
-        assert_eq!(out.len(), FRAME * STACK, "observation: 84 × 84 × 4 floats");
-        for i in 0..STACK {
-            for (pixel, &v) in self.frame(i).iter().enumerate() {
-                out[pixel * STACK + i] = f32::from(v) / 255.0;
-            }
+    /// o_t as 4 frames of 84 × 84 bytes, oldest first.
+    pub fn write(&self, out: &mut [u8]) {
+        assert_eq!(out.len(), FRAME * STACK, "observation: 4 × 84 × 84 bytes");
+        for (i, slot) in out.chunks_exact_mut(FRAME).enumerate() {
+            slot.copy_from_slice(self.frame(i));
         }
     }
 }
@@ -214,11 +212,9 @@ mod tests {
             stack.push(&[v; FRAME]);
         }
         assert_eq!(stack.newest()[0], 5);
-        let mut out = vec![0.0; FRAME * STACK];
+        let mut out = vec![0u8; FRAME * STACK];
         stack.write(&mut out);
-        assert_eq!(
-            &out[..4],
-            &[2.0 / 255.0, 3.0 / 255.0, 4.0 / 255.0, 5.0 / 255.0]
-        );
+        let firsts: Vec<u8> = out.chunks_exact(FRAME).map(|f| f[0]).collect();
+        assert_eq!(firsts, [2, 3, 4, 5]);
     }
 }

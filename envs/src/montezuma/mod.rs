@@ -205,7 +205,7 @@ impl Domain for Rules {
     }
 
     fn observation_shape(&self) -> Option<[usize; 3]> {
-        Some([frames::SIZE, frames::SIZE, frames::STACK])
+        Some([frames::STACK, frames::SIZE, frames::SIZE])
     }
 
     fn time_limit(&self) -> usize {
