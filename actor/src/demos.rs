@@ -7,10 +7,13 @@
 //! reset's seed: the warm-up or the start noise, default 0), `noops` (Atari: exactly this
 //! many no-op frames) and `start` (point mazes: the exact start `[x, y]`).
 
-use envs::replay::{ReplayError, replay};
+use envs::replay::{ReplayError, replay_observing};
 use envs::{EnvError, EnvFiles, make_env_from};
 use experiment::config::ExperimentConfig;
-use protocol::{DEMO_ACTOR, DemoMode, Episode, EpisodeHeader, IpcError, RunId, Step};
+use protocol::{
+    DEMO_ACTOR, DemoMode, Episode, EpisodeFrames, EpisodeHeader, FramePacker, IpcError,
+    PackedFrames, RunId, Step,
+};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -70,9 +73,17 @@ pub fn read(path: &Path) -> Result<Vec<Demo>, DemoError> {
     Ok(demos)
 }
 
+/// A demonstration replayed: the episode the buffer takes and, for a pixel env, o_t before
+/// each of its steps (so the SL term can imitate it).
+#[derive(Debug, Clone)]
+pub struct Replayed {
+    pub episode: Episode,
+    pub frames: Option<PackedFrames>,
+}
+
 /// Each demonstration replayed in the config's env, as the episode the buffer takes:
 /// episode i of env 0 of [`DEMO_ACTOR`].
-pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Episode>, DemoError> {
+pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Replayed>, DemoError> {
     let files = EnvFiles {
         map: config.env.map.as_deref(),
         rom: config.env.rom.as_deref(),
@@ -91,9 +102,21 @@ pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Episo
             if let Some(noops) = demo.noops {
                 env.fix_noops(noops).map_err(start)?;
             }
-            let replayed = replay(env.as_mut(), demo.seed, &demo.actions)
+            let mut packer = env
+                .observation_shape()
+                .map(|[channels, height, width]| FramePacker::new(height * width, channels));
+            let mut observation = Vec::new();
+            let record = |env: &dyn envs::Env| {
+                if let Some(packer) = &mut packer {
+                    let [c, h, w] = env.observation_shape().expect("a pixel env");
+                    observation.resize(c * h * w, 0);
+                    env.write_observation(&mut observation);
+                    packer.push(&observation);
+                }
+            };
+            let replayed = replay_observing(env.as_mut(), demo.seed, &demo.actions, record)
                 .map_err(|source| DemoError::Replay { number, source })?;
-            Ok(Episode {
+            let episode = Episode {
                 header: EpisodeHeader {
                     actor: DEMO_ACTOR,
                     env: 0,
@@ -114,6 +137,10 @@ pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Episo
                         embedding: s.embedding,
                     })
                     .collect(),
+            };
+            Ok(Replayed {
+                episode,
+                frames: packer.as_mut().map(FramePacker::take),
             })
         })
         .collect()
@@ -124,10 +151,26 @@ const SEND_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// Sends `episodes` to run `run`'s buffer service and waits until it has taken them all,
 /// so that nothing samples from the buffer before they are in it.
-pub fn send(run: &RunId, episodes: &[Episode]) -> Result<(), DemoError> {
+pub fn send(run: &RunId, demos: &[Replayed]) -> Result<(), DemoError> {
     let endpoint = protocol::Endpoint::join(run, "demos")?;
     let mut sender = endpoint.episode_sender()?;
-    for episode in episodes {
+    let mut frames_sender = None;
+    for Replayed { episode, frames } in demos {
+        if let Some(frames) = frames {
+            if frames_sender.is_none() {
+                frames_sender = Some(endpoint.frames_sender()?);
+            }
+            let message = EpisodeFrames {
+                actor: episode.header.actor,
+                env: episode.header.env,
+                episode: episode.header.episode,
+                frames: frames.clone(),
+            };
+            frames_sender
+                .as_mut()
+                .expect("made above")
+                .send(&message, SEND_TIMEOUT)?;
+        }
         sender.send(episode, SEND_TIMEOUT)?;
     }
     sender.flush(SEND_TIMEOUT)?;
@@ -202,7 +245,11 @@ mod tests {
             start: None,
         }];
         let episodes = replay_all(&config, &demos).unwrap();
-        let e = &episodes[0];
+        assert!(
+            episodes[0].frames.is_none(),
+            "Key-Door-Treasure has no frames"
+        );
+        let e = &episodes[0].episode;
         assert_eq!(
             (e.header.actor, e.header.env, e.header.episode),
             (DEMO_ACTOR, 0, 0)

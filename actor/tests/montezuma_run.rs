@@ -1,6 +1,7 @@
 //! Training runs on Atari Montezuma's Revenge (feature `atari`): dtsil-run starts the buffer
 //! service, the learner and the actors with this build's ALE actor; the pixel policy acts
-//! on the stacked frames and the learner trains on the frames the rollouts carry.
+//! on the stacked frames, the learner trains PPO on the frames the rollouts carry and the SL
+//! term on the frames the buffer keeps with its episodes.
 #![cfg(feature = "atari")]
 
 use integration_tests::{SMALL, dump, processes_of, scratch_dir, unique_run};
@@ -68,28 +69,41 @@ fn ppo_exp_trains_the_pixel_policy_on_the_rollouts_frames() {
 }
 
 #[test]
-fn dtsil_with_its_sl_term_on_atari_is_refused_in_one_line() {
+fn dtsil_exp_imitates_the_buffers_trajectories_on_their_frames() {
     let run = unique_run("atari-sl");
     let dir = scratch_dir(&run).join("run");
-    let out = integration_tests::run(
-        "dtsil-run",
-        &[
-            "--config",
-            CONFIG,
-            "--run",
-            &run,
-            "--run-dir",
-            dir.to_str().unwrap(),
-        ],
-    );
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{stderr}");
+    let mut args = vec![
+        "--config",
+        CONFIG,
+        "--run",
+        &run,
+        "--run-dir",
+        dir.to_str().unwrap(),
+        "--actors",
+        "2",
+        "--steps",
+        "2400",
+    ];
+    args.extend(SMALL);
+    let out = integration_tests::run("dtsil-run", &args);
     assert!(
-        lines[0].contains("--algo ppo, ppo-exp or ppo-sil"),
-        "{stderr}"
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["algo"], "dtsil-exp");
+    // Every episode's frames fitted it (no `bad_frames`), and every rollout was taken.
+    assert_eq!(summary["rejected"], serde_json::json!({}), "{summary}");
+    // Once the buffer held episodes, the SL term trained on their windows' frames.
+    let metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    let with_sl = metrics
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|m| m["sl_accuracy"].is_number())
+        .count();
+    assert!(with_sl >= 1, "no update trained the SL term: {metrics}");
     let left = processes_of(&run);
     assert!(left.is_empty(), "left running: {left}");
 }

@@ -10,7 +10,7 @@ pub use state::{BufferState, Entry, EpisodeKey, RECENT_EPISODES, StateError, Sto
 
 use crate::rank::Ranking;
 use crate::sum_tree::SumTree;
-use protocol::{Best, Embedding, EntryDetail, Episode, Step};
+use protocol::{Best, Embedding, EntryDetail, Episode, PackedFrames, Step};
 use std::collections::HashMap;
 
 /// The buffer with its indexes: embedding → entry, the 1/sqrt(n) sum tree, the ranking.
@@ -71,6 +71,12 @@ impl TrajectoryBuffer {
     /// stored one, or the same return in fewer steps; n(e_t) += 1 on every visit.
     /// e_0 is not stored (it is the start, reached by no action), only counted in N(e).
     pub fn update(&mut self, episode: &Episode) {
+        self.update_with_frames(episode, None);
+    }
+
+    /// [`TrajectoryBuffer::update`] keeping `frames` (o_t before each step, checked against
+    /// the episode) with the stored part of the episode.
+    pub fn update_with_frames(&mut self, episode: &Episode, frames: Option<PackedFrames>) {
         let key = self.state.episodes_ingested;
         *self.state.start_visits.entry(episode.start).or_default() += 1;
         self.state
@@ -139,6 +145,10 @@ impl TrajectoryBuffer {
                 start: episode.start,
                 steps: episode.steps[..used_steps].to_vec(),
                 refs,
+                frames: frames.map(|mut f| {
+                    f.truncate(used_steps);
+                    f
+                }),
             };
             self.bytes_held += stored.bytes();
             self.state.episodes.insert(key, stored);
@@ -189,6 +199,12 @@ impl TrajectoryBuffer {
         let entry = &self.state.entries[i];
         let stored = &self.state.episodes[&entry.episode];
         (stored.start, &stored.steps[..entry.length as usize])
+    }
+
+    /// o_t before each step of entry `i`'s stored episode, when its frames came with it.
+    pub fn trajectory_frames(&self, i: usize) -> Option<&PackedFrames> {
+        let entry = &self.state.entries[i];
+        self.state.episodes[&entry.episode].frames.as_ref()
     }
 
     /// e_0 … e_|τ| of entry `i`'s trajectory.

@@ -5,13 +5,23 @@ use crate::buffer::TrajectoryBuffer;
 use crate::ledger::Ledger;
 use crate::sampling;
 use experiment::config::BufferConfig;
-use protocol::{BufferRequest, BufferResponse, DemoMode, Episode, Rejection, Stats, codec};
+use protocol::{
+    BufferRequest, BufferResponse, DemoMode, Episode, EpisodeFrames, PackedFrames, Rejection,
+    Stats, codec,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 
 /// The most windows one SL request may ask for.
 pub const MAX_SL_BATCH: u32 = 4096;
+
+/// Episodes' frames that may wait for their episodes (a sync round's, at most); beyond it
+/// the oldest go, and their episodes are kept without frames.
+pub const MAX_PENDING_FRAMES: usize = 256;
+
+/// (actor, env, episode): which episode frames belong to.
+type FramesKey = (u32, u32, u64);
 
 pub struct BufferCore {
     pub buffer: TrajectoryBuffer,
@@ -27,6 +37,8 @@ pub struct BufferCore {
     received: HashMap<u128, u64>,
     /// Sync mode: episodes waiting for their round's commit, with their encoded bodies.
     held: Vec<(Episode, Vec<u8>)>,
+    /// Frames come before their episode (`dtsil/frames`) and wait here for it.
+    pending_frames: VecDeque<(FramesKey, PackedFrames)>,
 }
 
 impl BufferCore {
@@ -40,6 +52,49 @@ impl BufferCore {
             unsynced: 0,
             received: HashMap::new(),
             held: Vec::new(),
+            pending_frames: VecDeque::new(),
+        }
+    }
+
+    /// Takes one message off `dtsil/frames`: it waits for its episode, or is rejected (and
+    /// counted) when it does not decode.
+    pub fn accept_frames(&mut self, bytes: &[u8]) {
+        match codec::decode::<EpisodeFrames>(bytes) {
+            Ok(f) => {
+                if self.pending_frames.len() == MAX_PENDING_FRAMES {
+                    let ((actor, env, episode), _) = self.pending_frames.pop_front().expect("full");
+                    tracing::warn!(
+                        "frames of actor {actor}'s env {env} episode {episode} waited too long for their episode: dropped"
+                    );
+                }
+                self.pending_frames
+                    .push_back(((f.actor, f.env, f.episode), f.frames));
+            }
+            Err(why) => self.reject(why),
+        }
+    }
+
+    /// The frames that came for `episode`, if they fit it (frames that do not are counted
+    /// as [`Rejection::BadFrames`], and the episode goes on without them).
+    pub fn frames_for(&mut self, episode: &Episode) -> Option<PackedFrames> {
+        let h = &episode.header;
+        let at = self
+            .pending_frames
+            .iter()
+            .position(|(key, _)| *key == (h.actor, h.env, h.episode))?;
+        let (_, frames) = self.pending_frames.remove(at)?;
+        match frames.check(episode.steps.len()) {
+            Ok(()) => Some(frames),
+            Err(why) => {
+                tracing::warn!(
+                    "frames of actor {}'s env {} episode {}: {why}",
+                    h.actor,
+                    h.env,
+                    h.episode
+                );
+                self.reject(Rejection::BadFrames);
+                None
+            }
         }
     }
 
@@ -175,5 +230,49 @@ impl BufferCore {
             }
         };
         codec::encode(&response)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::buffer::tests::episode;
+
+    fn frames_message(episode: u64, steps: usize) -> Vec<u8> {
+        let mut packer = protocol::FramePacker::new(1, 2);
+        for t in 0..steps as u8 {
+            packer.push(&[t, t + 1]);
+        }
+        codec::encode(&EpisodeFrames {
+            actor: 0,
+            env: 0,
+            episode,
+            frames: packer.take(),
+        })
+    }
+
+    #[test]
+    fn frames_wait_for_their_episode_and_only_fit_ones_are_kept() {
+        let mut core = BufferCore::new(TrajectoryBuffer::new(), BufferConfig::default());
+        let mut ep = episode(0, &[(1, 0.0), (2, 0.0), (3, 0.0)]);
+        core.accept_frames(&frames_message(0, 3));
+        core.accept_frames(&frames_message(1, 2));
+        core.accept_frames(b"garbage");
+        assert_eq!(core.frames_for(&ep).map(|f| f.len()), Some(3));
+        assert!(core.frames_for(&ep).is_none(), "taken once");
+        // Episode 1's frames are for 2 steps, the episode has 3: counted, not kept.
+        ep.header.episode = 1;
+        assert!(core.frames_for(&ep).is_none());
+        let rejected = core.stats().rejected;
+        assert_eq!(rejected.get("bad_frames"), Some(&1), "{rejected:?}");
+        assert_eq!(rejected.get("undecodable"), Some(&1), "{rejected:?}");
+        // The oldest go once too many wait.
+        for n in 0..=MAX_PENDING_FRAMES as u64 {
+            core.accept_frames(&frames_message(10 + n, 3));
+        }
+        ep.header.episode = 10;
+        assert!(core.frames_for(&ep).is_none(), "the oldest was dropped");
+        ep.header.episode = 11;
+        assert!(core.frames_for(&ep).is_some());
     }
 }

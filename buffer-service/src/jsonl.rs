@@ -66,9 +66,10 @@ fn fix_for(why: Rejection) -> String {
         Rejection::MixedActions => {
             "use integer actions or [dx, dy] arrays in one episode, not both".into()
         }
-        Rejection::Undecodable | Rejection::WrongVersion | Rejection::Duplicate => {
-            "write the line as `dtsil-buffer dump` does".into()
-        }
+        Rejection::Undecodable
+        | Rejection::WrongVersion
+        | Rejection::Duplicate
+        | Rejection::BadFrames => "write the line as `dtsil-buffer dump` does".into(),
     }
 }
 

@@ -143,6 +143,11 @@ pub fn sl_batch(
             trajectory_len: len as u32,
             embeddings: (s..=end).map(embedding_at).collect(),
             actions: steps[s..s + w].iter().map(|st| st.action).collect(),
+            // Checked when the episode was taken, so they unpack.
+            frames: buffer
+                .trajectory_frames(i)
+                .and_then(|f| f.window(s..s + w).ok())
+                .unwrap_or_default(),
         });
     }
     out
@@ -301,6 +306,42 @@ mod tests {
             .filter(|_| draw_mode(&b, &config, &mut rng) == DemoMode::Imitate)
             .count();
         assert!((4_600..5_400).contains(&imitate), "{imitate}");
+    }
+
+    #[test]
+    fn sl_windows_carry_the_frames_their_episode_came_with() {
+        // Stacks of two 1-byte frames: o_t is [t, t + 1], so each step adds one frame.
+        let steps: Vec<(i32, f32)> = (1..=20).map(|x| (x, 0.0)).collect();
+        let mut packer = protocol::FramePacker::new(1, 2);
+        for t in 0..20u8 {
+            packer.push(&[t, t + 1]);
+        }
+        let mut b = TrajectoryBuffer::new();
+        b.update_with_frames(&episode(0, &steps), Some(packer.take()));
+        // A second episode without frames: its entries' windows carry none.
+        b.update(&episode(100, &[(101, 0.0), (102, 0.0)]));
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let shape = WindowShape {
+            window: 4,
+            lookahead: 1,
+            align: 1,
+        };
+        let (mut with, mut without) = (0, 0);
+        for w in sl_batch(&b, &explore_only(), 200, shape, &mut rng) {
+            if w.embeddings[0].values()[0] >= 100 {
+                assert!(w.frames.is_empty());
+                without += 1;
+                continue;
+            }
+            let stacks = w.frames.stacks().unwrap();
+            assert_eq!(stacks.len(), w.actions.len());
+            for (k, stack) in stacks.iter().enumerate() {
+                let t = (w.start as usize + k) as u8;
+                assert_eq!(*stack, [t, t + 1], "o_t of step {t}");
+            }
+            with += 1;
+        }
+        assert!(with > 0 && without > 0, "{with} {without}");
     }
 
     #[test]

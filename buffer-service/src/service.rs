@@ -49,6 +49,7 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 
     let endpoint = Endpoint::join(run, "buffer")?;
     let episodes = endpoint.episode_receiver()?;
+    let frames = endpoint.frames_receiver()?;
     let requests = endpoint.buffer_server()?;
     let wakeup = endpoint.buffer_wakeup()?;
     tracing::info!("buffer service of run '{run}' is up");
@@ -72,6 +73,8 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
         wakeup.wait(wait)?;
         loop {
             let mut taken = 0;
+            // Before the episodes: an actor sends an episode's frames first.
+            frames.drain(usize::MAX, |_, bytes| core.accept_frames(bytes))?;
             episodes.drain(EPISODES_PER_TURN, |sender, bytes| {
                 taken += 1;
                 core.note_received(sender);
@@ -170,7 +173,8 @@ fn ingest(
     body: &[u8],
 ) -> Result<(), PersistError> {
     store.append(body)?;
-    core.buffer.update(episode);
+    let frames = core.frames_for(episode);
+    core.buffer.update_with_frames(episode, frames);
     core.ledger.note(&episode.header);
     core.unsynced = store.unsynced();
     Ok(())

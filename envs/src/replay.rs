@@ -116,11 +116,22 @@ impl std::error::Error for ReplayError {}
 
 /// Resets `env` with `seed` and takes `actions` in order.
 pub fn replay(env: &mut dyn Env, seed: u64, actions: &[Action]) -> Result<Replay, ReplayError> {
+    replay_observing(env, seed, actions, |_| {})
+}
+
+/// [`replay`], handing the env to `observe` before each action (to record o_t).
+pub fn replay_observing(
+    env: &mut dyn Env,
+    seed: u64,
+    actions: &[Action],
+    mut observe: impl FnMut(&dyn Env),
+) -> Result<Replay, ReplayError> {
     let mut replay = Replay {
         start: env.reset(seed),
         steps: Vec::with_capacity(actions.len()),
     };
     for (t, &action) in actions.iter().enumerate() {
+        observe(&*env);
         match env.step(action) {
             Ok(step) => replay.steps.push(ReplayStep {
                 t,

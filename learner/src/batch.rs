@@ -245,15 +245,9 @@ pub fn segment_sequences(segments: &[&RolloutSegment], layout: &Layout) -> Seque
 /// trajectory exactly, so at step i it stands at the window's i-th embedding, its GRU was
 /// reset at the window start (a chunk start), and the chunk in force is the window's first
 /// m + 1 embeddings (zero rows past the trajectory's end); the target is the stored action.
-///
-/// # Panics
-/// For a pixel policy: buffer windows carry no frames (the supervisor runs no algorithm
-/// with an SL term on a pixel env).
+/// For a pixel policy, o_t is the window's frames; a window without them (its episode came
+/// back from disk, or its frames were lost on the way) is left out, all masked.
 pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> SequenceBatch {
-    assert!(
-        layout.observation.is_none(),
-        "buffer windows carry no frames for a pixel policy's SL term"
-    );
     let b = windows.len();
     let t = windows
         .iter()
@@ -264,7 +258,15 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
     let (f, d) = (layout.feature_dim, layout.demo_len);
     let mut batch = empty_batch(b, t, layout);
     let mut chunk = vec![0.0; d * f];
+    let pixels = layout.observation.map_or(0, |o| o.len());
     for (i, w) in windows.iter().enumerate() {
+        let stacks = match layout.observation {
+            Some(o) => match window_stacks(w, &o) {
+                Some(stacks) => stacks,
+                None => continue,
+            },
+            None => Vec::new(),
+        };
         chunk.fill(0.0);
         for (row, e) in w.embeddings.iter().take(d).enumerate() {
             env.features(e, &mut chunk[row * f..(row + 1) * f]);
@@ -280,12 +282,23 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
                 &mut batch.features[at * f..(at + 1) * f],
             );
             batch.demo_features[at * d * f..(at + 1) * d * f].copy_from_slice(&chunk);
+            if let Some(stack) = stacks.get(step) {
+                batch.frames[at * pixels..(at + 1) * pixels].copy_from_slice(stack);
+            }
             batch.reset[at] = step == 0;
             set_action(&mut batch, at, action);
             batch.mask[at] = 1.0;
         }
     }
     batch
+}
+
+/// A window's stacks, one per action, when it carries them in the policy's shape.
+fn window_stacks<'a>(w: &'a SlWindow, o: &policy::Observation) -> Option<Vec<&'a [u8]>> {
+    let f = &w.frames;
+    let shape = (f.frame_len as usize, f.stack as usize) == (o.height * o.width, o.channels);
+    let stacks = f.stacks().ok()?;
+    (shape && stacks.len() == w.actions.len()).then_some(stacks)
 }
 
 /// Step `at`'s action, in the field its kind goes to (one the layout fits).
@@ -526,6 +539,46 @@ mod tests {
     }
 
     #[test]
+    fn a_pixel_policys_sl_windows_bring_their_frames_or_are_left_out() {
+        let env = make_env("key-door-treasure", None, Some(0)).unwrap();
+        let o = policy::Observation {
+            channels: 2,
+            height: 36,
+            width: 36,
+        };
+        let layout = Layout {
+            feature_dim: env.feature_dim(),
+            observation: Some(o),
+            ..LAYOUT
+        };
+        let e = |y| Embedding::new(&[1, y, 0]).unwrap();
+        let mut frames = protocol::FrameSequence::new(36 * 36, 2);
+        let stacks = [vec![3u8; o.len()], vec![9u8; o.len()]];
+        for stack in &stacks {
+            frames.push(stack);
+        }
+        let with = SlWindow {
+            start: 0,
+            trajectory_len: 2,
+            embeddings: vec![e(11), e(10), e(9)],
+            actions: vec![Action::Discrete(0), Action::Discrete(0)],
+            frames,
+        };
+        let without = SlWindow {
+            frames: protocol::FrameSequence::default(),
+            ..with.clone()
+        };
+        let batch = sl_batch(&[with, without], env.as_ref(), &layout);
+        assert_eq!((batch.b, batch.t), (2, 2));
+        assert_eq!(
+            batch.mask,
+            [1.0, 1.0, 0.0, 0.0],
+            "the window without frames is left out"
+        );
+        assert_eq!(batch.frames[..2 * o.len()], stacks.concat()[..]);
+    }
+
+    #[test]
     fn sl_windows_become_sequences_following_the_trajectory() {
         let env = make_env("key-door-treasure", None, Some(0)).unwrap();
         let e = |x, y| Embedding::new(&[x, y, 0]).unwrap();
@@ -534,6 +587,7 @@ mod tests {
             trajectory_len: 12,
             embeddings: vec![e(1, 11), e(1, 10), e(1, 9), e(1, 8), e(1, 7)],
             actions: vec![Action::Discrete(0), Action::Discrete(0)],
+            frames: protocol::FrameSequence::default(),
         };
         let n = env.feature_dim();
         let layout = Layout {

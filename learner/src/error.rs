@@ -53,10 +53,6 @@ pub enum LearnerError {
         found: Box<PolicyConfig>,
         needed: Box<PolicyConfig>,
     },
-    #[error(
-        "env `{env}`'s policy reads its observation frames, and the buffer's trajectories (Eq. 3's SL term) carry none: use algo ppo, ppo-exp or ppo-sil, or set dtsil.sl_beta_start and dtsil.sl_beta_end to 0"
-    )]
-    PixelSl { env: String },
     #[error("cannot create run folder {}: {source}", path.display())]
     RunFolder {
         path: PathBuf,

@@ -88,11 +88,6 @@ pub fn run_learner(
     })?;
     let env = make_domain(&config.env.name, config.env.map.as_deref())?;
     let pc = policy_config(&config, env.as_ref());
-    if pc.observation.is_some() && config.trains_sl() {
-        return Err(LearnerError::PixelSl {
-            env: config.env.name.clone(),
-        });
-    }
     let hyper = PpoHyper {
         lr: config.ppo.lr,
         clip: config.ppo.clip,
@@ -304,7 +299,10 @@ impl Learner<'_> {
     /// Eq. 3's batch for one training step: buffer windows as sequences.
     fn sl_batch(&mut self, seed: u64) -> Result<Option<SequenceBatch>, IpcError> {
         let windows = self.buffer.sl_windows(seed, &self.config.dtsil)?;
-        Ok(windows.map(|w| batch::sl_batch(&w, self.env.as_ref(), &self.layout)))
+        Ok(windows
+            .map(|w| batch::sl_batch(&w, self.env.as_ref(), &self.layout))
+            // A pixel policy's windows without frames leave nothing to imitate.
+            .filter(|b| b.mask.iter().any(|&m| m > 0.0)))
     }
 
     /// One update: its plan drawn, the SL batch of each planned step fetched from the

@@ -132,10 +132,13 @@ pub enum Rejection {
     MixedActions,
     /// An episode the buffer has already ingested (a resend after a restart).
     Duplicate,
+    /// Frames that do not fit their episode (`dtsil/frames`); the episode is kept without
+    /// them.
+    BadFrames,
 }
 
 impl Rejection {
-    pub const ALL: [Rejection; 7] = [
+    pub const ALL: [Rejection; 8] = [
         Rejection::Undecodable,
         Rejection::WrongVersion,
         Rejection::WrongEmbeddingDim,
@@ -143,6 +146,7 @@ impl Rejection {
         Rejection::TooLong,
         Rejection::MixedActions,
         Rejection::Duplicate,
+        Rejection::BadFrames,
     ];
 
     pub fn name(self) -> &'static str {
@@ -154,6 +158,7 @@ impl Rejection {
             Rejection::TooLong => "too_long",
             Rejection::MixedActions => "mixed_actions",
             Rejection::Duplicate => "duplicate",
+            Rejection::BadFrames => "bad_frames",
         }
     }
 }

@@ -101,6 +101,199 @@ impl FrameSequence {
     }
 }
 
+/// A [`FrameSequence`] with each carried frame compressed on its own (LZ4, its length
+/// prepended): how an episode's frames reach the buffer service and wait there for SL
+/// windows. Mostly-black Atari frames shrink to a small fraction, and any window is read
+/// without unpacking the rest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct PackedFrames {
+    pub frame_len: u32,
+    pub stack: u32,
+    /// As [`FrameSequence::whole`].
+    pub whole: Vec<bool>,
+    /// The carried frames, each compressed.
+    pub frames: Vec<Vec<u8>>,
+}
+
+impl PackedFrames {
+    /// Compresses `seq`'s frames.
+    pub fn pack(seq: &FrameSequence) -> Self {
+        let frame = (seq.frame_len as usize).max(1);
+        PackedFrames {
+            frame_len: seq.frame_len,
+            stack: seq.stack,
+            whole: seq.whole.clone(),
+            frames: seq
+                .bytes
+                .chunks(frame)
+                .map(lz4_flex::compress_prepend_size)
+                .collect(),
+        }
+    }
+
+    /// Steps recorded.
+    pub fn len(&self) -> usize {
+        self.whole.len()
+    }
+
+    /// No step recorded.
+    pub fn is_empty(&self) -> bool {
+        self.whole.is_empty()
+    }
+
+    /// Bytes held, compressed.
+    pub fn bytes(&self) -> usize {
+        self.frames.iter().map(Vec::len).sum()
+    }
+
+    /// Where each step's stack ends, in frames.
+    fn ends(&self) -> Vec<usize> {
+        let mut end = 0;
+        self.whole
+            .iter()
+            .map(|&w| {
+                end += if w { self.stack as usize } else { 1 };
+                end
+            })
+            .collect()
+    }
+
+    /// Checks that this holds the stacks of `steps` steps and that every frame says it
+    /// unpacks to `frame_len` bytes; an error names what does not add up.
+    pub fn check(&self, steps: usize) -> Result<(), String> {
+        if self.len() != steps {
+            return Err(format!("frames for {} steps of {steps}", self.len()));
+        }
+        if self.is_empty() {
+            return Ok(());
+        }
+        if self.frame_len == 0 || self.stack == 0 {
+            return Err("frames of 0 bytes or stacks of 0".into());
+        }
+        let ends = self.ends();
+        if ends[0] < self.stack as usize || ends.last() != Some(&self.frames.len()) {
+            return Err(format!(
+                "{} frames for the stacks of {steps} steps",
+                self.frames.len()
+            ));
+        }
+        let size = self.frame_len.to_le_bytes();
+        if self.frames.iter().any(|f| f.len() < 4 || f[..4] != size) {
+            return Err(format!(
+                "a frame that does not unpack to {} bytes",
+                self.frame_len
+            ));
+        }
+        Ok(())
+    }
+
+    /// Keeps the first `steps` steps.
+    pub fn truncate(&mut self, steps: usize) {
+        if steps < self.len() {
+            let frames = self.ends()[..steps].last().copied().unwrap_or(0);
+            self.whole.truncate(steps);
+            self.frames.truncate(frames);
+        }
+    }
+
+    /// The stacks of steps `range`, unpacked; an error for frames that do not unpack
+    /// (call [`PackedFrames::check`] on frames from the wire first).
+    pub fn window(&self, range: std::ops::Range<usize>) -> Result<FrameSequence, String> {
+        let ends = self.ends();
+        let (frame, stack) = (self.frame_len as usize, self.stack as usize);
+        let mut seq = FrameSequence::new(frame, stack);
+        let mut observation = Vec::with_capacity(frame * stack);
+        for step in range {
+            let end = *ends
+                .get(step)
+                .ok_or_else(|| format!("no frames for step {step}"))?;
+            observation.clear();
+            for f in &self.frames[end - stack..end] {
+                let unpacked = lz4_flex::decompress_size_prepended(f)
+                    .map_err(|e| format!("a frame does not unpack: {e}"))?;
+                if unpacked.len() != frame {
+                    return Err(format!("a frame unpacks to {} bytes", unpacked.len()));
+                }
+                observation.extend_from_slice(&unpacked);
+            }
+            seq.push(&observation);
+        }
+        Ok(seq)
+    }
+}
+
+/// Packs stacks as they come, by [`FrameSequence::push`]'s rule, compressing each carried
+/// frame at once: a running episode's frames are held packed, not as thousands of stacks.
+#[derive(Debug, Clone, Default)]
+pub struct FramePacker {
+    packed: PackedFrames,
+    /// The last stack pushed, to see whether the next continues it.
+    last: Vec<u8>,
+}
+
+impl FramePacker {
+    /// A packer for stacks of `stack` frames of `frame_len` bytes.
+    pub fn new(frame_len: usize, stack: usize) -> Self {
+        FramePacker {
+            packed: PackedFrames {
+                frame_len: frame_len as u32,
+                stack: stack as u32,
+                ..PackedFrames::default()
+            },
+            last: Vec::new(),
+        }
+    }
+
+    /// Records the next step's stack.
+    ///
+    /// # Panics
+    /// If `observation` is not one stack.
+    pub fn push(&mut self, observation: &[u8]) {
+        let frame = self.packed.frame_len as usize;
+        let whole = frame * self.packed.stack as usize;
+        assert_eq!(observation.len(), whole, "one stack of frames");
+        let older = whole - frame;
+        let continues = !self.last.is_empty() && self.last[frame..] == observation[..older];
+        let carried = if continues {
+            &observation[older..]
+        } else {
+            observation
+        };
+        self.packed.frames.extend(
+            carried
+                .chunks_exact(frame)
+                .map(lz4_flex::compress_prepend_size),
+        );
+        self.packed.whole.push(!continues);
+        self.last.clear();
+        self.last.extend_from_slice(observation);
+    }
+
+    /// The frames packed so far; the packer starts over.
+    pub fn take(&mut self) -> PackedFrames {
+        self.last.clear();
+        let empty = PackedFrames {
+            frame_len: self.packed.frame_len,
+            stack: self.packed.stack,
+            ..PackedFrames::default()
+        };
+        std::mem::replace(&mut self.packed, empty)
+    }
+}
+
+/// An episode's frames, on their own service: kept by the buffer service beside the
+/// episode's steps (in memory only: not in its log or snapshots, nor in an actor's outbox),
+/// so SL windows over its trajectories can carry o_t.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeFrames {
+    pub actor: u32,
+    pub env: u32,
+    /// The episode's number, as in its [`crate::EpisodeHeader`].
+    pub episode: u64,
+    /// o_t before each step's action, one per step.
+    pub frames: PackedFrames,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -156,5 +349,58 @@ mod tests {
         no_size.frame_len = 0;
         assert!(no_size.stacks().is_err());
         assert_eq!(FrameSequence::default().stacks().unwrap().len(), 0);
+    }
+
+    #[test]
+    fn packed_frames_give_back_any_window_and_refuse_garbage() {
+        let observations: Vec<Vec<u8>> = (1..=6u8)
+            .map(|t| stack([t.max(3) - 2, t.max(2) - 1, t]))
+            .collect();
+        let mut seq = FrameSequence::new(2, 3);
+        for o in &observations {
+            seq.push(o);
+        }
+        let packed = PackedFrames::pack(&seq);
+        packed.check(6).unwrap();
+        let mut packer = FramePacker::new(2, 3);
+        for o in &observations {
+            packer.push(o);
+        }
+        assert_eq!(packer.take(), packed, "packed as they come, or all at once");
+        assert!(packer.take().is_empty(), "the packer starts over");
+        let window = packed.window(2..5).unwrap();
+        let stacks = window.stacks().unwrap();
+        assert_eq!(
+            stacks,
+            observations[2..5]
+                .iter()
+                .map(Vec::as_slice)
+                .collect::<Vec<_>>()
+        );
+        assert!(window.whole[0], "a window starts with a whole stack");
+
+        let mut short = packed.clone();
+        short.truncate(4);
+        short.check(4).unwrap();
+        assert_eq!(
+            short.window(3..4).unwrap().stacks().unwrap()[0],
+            &observations[3][..]
+        );
+        assert!(short.window(3..5).is_err());
+
+        assert!(packed.check(5).unwrap_err().contains("for 6 steps of 5"));
+        let mut lying = packed.clone();
+        lying.frames[0] = lz4_flex::compress_prepend_size(&[1, 2, 3]);
+        assert!(lying.check(6).unwrap_err().contains("unpack to 2 bytes"));
+        let mut missing = packed.clone();
+        missing.frames.pop();
+        assert!(missing.check(6).is_err());
+        let mut corrupt = packed.clone();
+        corrupt.frames[1].truncate(5);
+        corrupt.check(6).unwrap();
+        assert!(
+            corrupt.window(0..2).is_err(),
+            "a frame that does not unpack"
+        );
     }
 }

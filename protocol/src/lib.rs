@@ -22,7 +22,7 @@ pub use embedding::{Embedding, MAX_EMBEDDING_DIM};
 pub use episode::{
     Action, CONTINUOUS_DIMS, DEMO_ACTOR, DemoMode, Episode, EpisodeHeader, Rejection, Step,
 };
-pub use frames::FrameSequence;
+pub use frames::{EpisodeFrames, FramePacker, FrameSequence, PackedFrames};
 pub use ipc::{Endpoint, IpcError};
 pub use messages::{
     ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,

@@ -102,6 +102,9 @@ pub struct SlWindow {
     pub trajectory_len: u32,
     pub embeddings: Vec<Embedding>,
     pub actions: Vec<Action>,
+    /// A pixel env's o_t before each of `actions`, when the buffer has the episode's frames
+    /// (empty otherwise: the env has none, or the episode came back from disk).
+    pub frames: crate::FrameSequence,
 }
 
 /// One buffer entry: e → (τ, return, length, n).

@@ -24,11 +24,6 @@ pub enum SupervisorError {
     /// The user's demonstrations could not be replayed or sent; the run is stopped.
     #[error("the demonstrations of --demos: {why}")]
     Demos { why: String },
-    /// The env's policy reads frames, and the buffer's SL windows carry none.
-    #[error(
-        "env `{env}`'s policy reads its observation frames, and the buffer's trajectories (Eq. 3's SL term) carry none: run it with --algo ppo, ppo-exp or ppo-sil, or DTSIL without the SL term (--set dtsil.sl_beta_start=0.0 --set dtsil.sl_beta_end=0.0)"
-    )]
-    PixelSl { env: String },
     #[error("cannot find the folder of this executable, where the member binaries are: {0}")]
     BinDir(std::io::Error),
     /// A member binary is not next to `dtsil-run`.

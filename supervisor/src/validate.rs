@@ -65,14 +65,7 @@ fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
         map: env.map.as_deref(),
         rom: env.rom.as_deref(),
     };
-    envs::check_env(&env.name, files, env.warmup).map_err(SupervisorError::Env)?;
-    let domain = envs::make_domain(&env.name, env.map.as_deref()).map_err(SupervisorError::Env)?;
-    match domain.observation_shape() {
-        Some(_) if config.trains_sl() => Err(SupervisorError::PixelSl {
-            env: env.name.clone(),
-        }),
-        _ => Ok(()),
-    }
+    envs::check_env(&env.name, files, env.warmup).map_err(SupervisorError::Env)
 }
 
 /// The demonstrations file can be read (`dtsil-actor demos` checks what it says).
@@ -145,7 +138,7 @@ mod tests {
     }
 
     #[test]
-    fn montezuma_names_a_bad_rom_a_map_it_has_none_of_and_the_sl_term() {
+    fn montezuma_names_a_bad_rom_a_map_it_has_none_of() {
         let dir = scratch("rom");
         let mut config = ExperimentConfig::default();
         config.env.name = "montezuma".into();
@@ -164,17 +157,9 @@ mod tests {
         grid.env.rom = Some(rom.clone());
         let error = check_env(&grid).unwrap_err().to_string();
         assert!(error.contains("runs no ROM"), "{error}");
-        // The good ROM (deploy/test.sh fetches it): DTSIL's SL term has no frames to train
-        // on, the baselines run.
+        // The good ROM (deploy/test.sh fetches it) runs.
         config.env.rom = None;
-        let error = check_env(&config).unwrap_err().to_string();
-        assert!(error.contains("--algo ppo, ppo-exp or ppo-sil"), "{error}");
-        config.dtsil.sl_beta_start = 0.0;
-        config.dtsil.sl_beta_end = 0.0;
-        check_env(&config).expect("DTSIL without an SL term");
-        config.run.algo = experiment::config::Algo::PpoExp;
-        config.dtsil.sl_beta_start = 10.0;
-        check_env(&config).expect("a baseline on Atari");
+        check_env(&config).expect("the fetched ROM");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

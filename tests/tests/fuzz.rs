@@ -335,6 +335,7 @@ fn ipc_buffer_requests_and_answers() {
             trajectory_len: ep.len() as u32,
             embeddings: ep.embeddings().collect(),
             actions: ep.steps.iter().map(|s| s.action).collect(),
+            frames: protocol::FrameSequence::default(),
         }]),
         BufferResponse::Stats(Stats {
             rejected: [("undecodable".to_owned(), 3)].into(),

@@ -206,7 +206,7 @@ fn demos_command(args: DemosArgs) -> Result<(), String> {
     let demos = actor::demos::read(&args.file).map_err(|e| e.to_string())?;
     let episodes = actor::demos::replay_all(&config, &demos).map_err(|e| e.to_string())?;
     actor::demos::send(&args.run, &episodes).map_err(|e| e.to_string())?;
-    for (i, episode) in episodes.iter().enumerate() {
+    for (i, actor::demos::Replayed { episode, .. }) in episodes.iter().enumerate() {
         let total: f64 = episode.steps.iter().map(|s| f64::from(s.reward)).sum();
         println!(
             "demonstration {}: return {total} in {} steps, ending at {}",

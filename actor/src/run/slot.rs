@@ -39,6 +39,9 @@ pub struct Slot {
     pub segment: RolloutSegment,
     /// Index of the current chunk in `segment.chunks`, once a step of this segment used it.
     pub segment_chunk: Option<u16>,
+    /// A pixel env's o_t before each step of the running episode, for the buffer's SL
+    /// windows.
+    pub episode_frames: Option<protocol::FramePacker>,
 }
 
 impl Slot {
@@ -52,6 +55,9 @@ impl Slot {
         hidden: usize,
         first_episode: u64,
     ) -> Self {
+        let episode_frames = env
+            .observation_shape()
+            .map(|[channels, height, width]| protocol::FramePacker::new(height * width, channels));
         Slot {
             env,
             rng,
@@ -72,6 +78,7 @@ impl Slot {
             last_demo: None,
             segment: RolloutSegment::default(),
             segment_chunk: None,
+            episode_frames,
         }
     }
 

@@ -17,14 +17,17 @@ use envs::{ActionSpace, EnvFiles, make_env_from};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
 use policy::Inference;
-use protocol::ipc::{Endpoint, RolloutSender, WeightsSubscriber};
-use protocol::{EpisodeHeader, IpcError, Rollout, RunId};
+use protocol::ipc::{Endpoint, FramesSender, RolloutSender, WeightsSubscriber};
+use protocol::{EpisodeFrames, EpisodeHeader, IpcError, Rollout, RunId};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
 
 /// How long a message to the buffer or the learner may take before the actor gives up.
 const IPC_TIMEOUT: Duration = Duration::from_secs(60);
+/// How long an episode's frames may wait for room at the buffer service before they are
+/// dropped (the episode is kept without them).
+const FRAMES_TIMEOUT: Duration = Duration::from_millis(500);
 /// How long an actor waits for the learner's first weights.
 const FIRST_WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
 
@@ -73,6 +76,8 @@ pub struct Actor<'a> {
     id: u32,
     buffer: BufferLink<'a>,
     rollouts: RolloutSender<'a>,
+    /// Where a pixel env's episodes' frames go.
+    frames: Option<FramesSender<'a>>,
     weights: WeightsSubscriber,
     policy: ActingPolicy,
     slots: Vec<Slot>,
@@ -183,12 +188,17 @@ impl<'a> Actor<'a> {
                 env: config.env.name.clone(),
             });
         }
+        let frames = match shape {
+            Some(_) => Some(endpoint.frames_sender()?),
+            None => None,
+        };
         let mut actor = Actor {
             endpoint,
             config,
             id,
             buffer,
             rollouts,
+            frames,
             weights,
             policy,
             inputs: BatchInputs::new(
@@ -261,6 +271,9 @@ impl<'a> Actor<'a> {
                 &mut slot.rng,
             );
             let embedding = slot.env.embedding();
+            if let Some(frames) = &mut slot.episode_frames {
+                frames.push(self.inputs.observation(i));
+            }
             let transition = slot
                 .env
                 .step(action)
@@ -304,6 +317,23 @@ impl<'a> Actor<'a> {
             }
             if transition.done {
                 let episode = slot.finish_episode(self.policy.version, episode_round);
+                if let (Some(packer), Some(sender)) = (&mut slot.episode_frames, &mut self.frames) {
+                    let frames = EpisodeFrames {
+                        actor: self.id,
+                        env: i as u32,
+                        episode: episode.header.episode,
+                        frames: packer.take(),
+                    };
+                    match sender.send(&frames, FRAMES_TIMEOUT) {
+                        Ok(()) => {}
+                        Err(IpcError::Terminated) => return Ok(Flow::Stop),
+                        // Best effort: the episode itself goes through the outbox.
+                        Err(e) => tracing::warn!(
+                            "env {i}'s episode {} goes without its frames: {e}",
+                            episode.header.episode
+                        ),
+                    }
+                }
                 if self.buffer.finish(&episode)? == Flow::Stop {
                     return Ok(Flow::Stop);
                 }

@@ -45,11 +45,17 @@ pub struct StoredEpisode {
     pub steps: Vec<Step>,
     /// Entries whose trajectory is a prefix of this episode.
     pub refs: u32,
+    /// A pixel env's o_t before each kept step, for SL windows; held in memory only (not
+    /// in snapshots), so an episode restored from disk has none.
+    #[serde(skip)]
+    pub frames: Option<protocol::PackedFrames>,
 }
 
 impl StoredEpisode {
     pub(crate) fn bytes(&self) -> u64 {
-        (std::mem::size_of::<Self>() + self.steps.len() * std::mem::size_of::<Step>()) as u64
+        let frames = self.frames.as_ref().map_or(0, |f| f.bytes());
+        (std::mem::size_of::<Self>() + self.steps.len() * std::mem::size_of::<Step>() + frames)
+            as u64
     }
 }
 

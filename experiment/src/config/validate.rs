@@ -4,12 +4,6 @@
 use super::{ExperimentConfig, SwitchRule};
 
 impl ExperimentConfig {
-    /// Whether the learner trains Eq. 3's SL term on buffer windows: a DTSIL variant with a
-    /// β schedule that is not all zero.
-    pub fn trains_sl(&self) -> bool {
-        self.run.algo.imitates() && (self.dtsil.sl_beta_start > 0.0 || self.dtsil.sl_beta_end > 0.0)
-    }
-
     /// The first value out of range, as a message naming its key.
     pub(super) fn validate(&self) -> Result<(), String> {
         let positive = [

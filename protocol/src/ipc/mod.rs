@@ -23,8 +23,8 @@ pub mod qos;
 pub use cleanup::clean_up_run;
 pub use endpoint::Endpoint;
 pub use ports::{
-    BufferClient, BufferServer, EpisodeSender, Receiver, RolloutSender, Wakeup, WeightsPublisher,
-    WeightsSubscriber,
+    BufferClient, BufferServer, EpisodeSender, FramesSender, Receiver, RolloutSender, Wakeup,
+    WeightsPublisher, WeightsSubscriber,
 };
 pub use qos::MAX_ACTORS;
 

@@ -4,11 +4,13 @@
 
 use super::endpoint::Endpoint;
 use super::qos::{
-    BACKPRESSURE_WAIT, BUFFER, EPISODE_QUEUE, EPISODES, RETRY_PAUSE, ROLLOUT_QUEUE, ROLLOUTS,
+    BACKPRESSURE_WAIT, BUFFER, EPISODE_QUEUE, EPISODES, FRAME_QUEUE, FRAMES, RETRY_PAUSE,
+    ROLLOUT_QUEUE, ROLLOUTS,
 };
 use super::{Ipc, IpcError, iox};
 use crate::codec;
 use crate::episode::Episode;
+use crate::frames::EpisodeFrames;
 use crate::messages::{BufferRequest, BufferResponse};
 use crate::rollout::{Rollout, Weights};
 use iceoryx2::port::BackpressureAction;
@@ -77,6 +79,19 @@ impl Endpoint {
     /// The receiving end of `dtsil/episodes` (the buffer service).
     pub fn episode_receiver(&self) -> Result<Receiver, IpcError> {
         self.receiver(EPISODES, EPISODE_QUEUE)
+    }
+
+    /// The sending end of `dtsil/frames` (actors of a pixel env).
+    pub fn frames_sender(&self) -> Result<FramesSender<'_>, IpcError> {
+        Ok(FramesSender {
+            publisher: self.reliable_publisher(FRAMES, FRAME_QUEUE, 1 << 20)?,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The receiving end of `dtsil/frames` (the buffer service).
+    pub fn frames_receiver(&self) -> Result<Receiver, IpcError> {
+        self.receiver(FRAMES, FRAME_QUEUE)
     }
 
     /// The sending end of `dtsil/rollouts` (actors).
@@ -279,6 +294,27 @@ impl EpisodeSender<'_> {
                 return Err(IpcError::Terminated);
             }
         }
+    }
+}
+
+/// Sends a pixel env's episodes' frames to the buffer service, each before its episode.
+pub struct FramesSender<'a> {
+    publisher: ReliablePublisher<'a>,
+    scratch: Vec<u8>,
+}
+
+impl FramesSender<'_> {
+    pub fn send(&mut self, frames: &EpisodeFrames, timeout: Duration) -> Result<(), IpcError> {
+        let mut bytes = std::mem::take(&mut self.scratch);
+        codec::encode_into(frames, &mut bytes);
+        let result = self.publisher.send_bytes(&bytes, timeout);
+        self.scratch = bytes;
+        result
+    }
+
+    /// Sends raw bytes as one message (how tests put garbage on the service).
+    pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
+        self.publisher.send_bytes(bytes, timeout)
     }
 }
 

@@ -25,6 +25,10 @@ pub(crate) const BACKPRESSURE_WAIT: Duration = Duration::from_millis(200);
 pub(crate) const RETRY_PAUSE: Duration = Duration::from_millis(5);
 
 pub(crate) const EPISODES: &str = "dtsil/episodes";
+/// A pixel env's episodes' frames, beside their episodes (see [`crate::EpisodeFrames`]).
+pub(crate) const FRAMES: &str = "dtsil/frames";
+/// Episodes' frames that may wait for the buffer service (each up to a few MB).
+pub(crate) const FRAME_QUEUE: usize = 8;
 pub(crate) const BUFFER: &str = "dtsil/buffer";
 pub(crate) const BUFFER_WAKE: &str = "dtsil/buffer-wake";
 pub(crate) const ROLLOUTS: &str = "dtsil/rollouts";
