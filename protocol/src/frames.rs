@@ -8,6 +8,13 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The largest frame a sequence from the wire may declare (Atari's are 84 × 84 = 7,056
+/// bytes; 256 × 256 grey fits): a size beyond it is refused before anything is allocated
+/// for it, so one stack unpacks to at most 1 MiB.
+pub const MAX_FRAME_BYTES: u32 = 1 << 16;
+/// The most frames a stack may declare.
+pub const MAX_STACK: u32 = 16;
+
 /// The stacked observations of a segment's steps, oldest frame first in each stack.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub struct FrameSequence {
@@ -71,7 +78,11 @@ impl FrameSequence {
         if self.is_empty() && self.bytes.is_empty() {
             return Ok(Vec::new());
         }
-        if frame == 0 || self.stack == 0 {
+        if frame == 0
+            || self.stack == 0
+            || self.frame_len > MAX_FRAME_BYTES
+            || self.stack > MAX_STACK
+        {
             return Err(format!(
                 "{} steps of frames of {} bytes in stacks of {}",
                 self.len(),
@@ -167,8 +178,13 @@ impl PackedFrames {
         if self.is_empty() {
             return Ok(());
         }
-        if self.frame_len == 0 || self.stack == 0 {
-            return Err("frames of 0 bytes or stacks of 0".into());
+        if !(1..=MAX_FRAME_BYTES).contains(&self.frame_len)
+            || !(1..=MAX_STACK).contains(&self.stack)
+        {
+            return Err(format!(
+                "frames of {} bytes in stacks of {} (at most {MAX_FRAME_BYTES} and {MAX_STACK})",
+                self.frame_len, self.stack
+            ));
         }
         let ends = self.ends();
         if ends[0] < self.stack as usize || ends.last() != Some(&self.frames.len()) {
@@ -201,14 +217,33 @@ impl PackedFrames {
     pub fn window(&self, range: std::ops::Range<usize>) -> Result<FrameSequence, String> {
         let ends = self.ends();
         let (frame, stack) = (self.frame_len as usize, self.stack as usize);
+        if !(1..=MAX_FRAME_BYTES).contains(&self.frame_len)
+            || !(1..=MAX_STACK).contains(&self.stack)
+        {
+            return Err(format!(
+                "frames of {} bytes in stacks of {}",
+                self.frame_len, self.stack
+            ));
+        }
         let mut seq = FrameSequence::new(frame, stack);
-        let mut observation = Vec::with_capacity(frame * stack);
+        let mut observation = Vec::new();
+        let size = self.frame_len.to_le_bytes();
         for step in range {
             let end = *ends
                 .get(step)
                 .ok_or_else(|| format!("no frames for step {step}"))?;
+            let first = end
+                .checked_sub(stack)
+                .ok_or_else(|| format!("no whole stack for step {step}"))?;
             observation.clear();
-            for f in &self.frames[end - stack..end] {
+            for f in self
+                .frames
+                .get(first..end)
+                .ok_or("fewer frames than steps")?
+            {
+                if f.len() < 4 || f[..4] != size {
+                    return Err(format!("a frame that does not unpack to {frame} bytes"));
+                }
                 let unpacked = lz4_flex::decompress_size_prepended(f)
                     .map_err(|e| format!("a frame does not unpack: {e}"))?;
                 if unpacked.len() != frame {

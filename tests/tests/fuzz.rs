@@ -1,6 +1,6 @@
 //! Fuzzing of every decoder that reads what another process or a disk gives: IPC messages
-//! (episodes, buffer requests and answers, rollouts, weights), the buffer's log records and
-//! snapshots, the actors' outbox files, learner and trainer checkpoints, PPO+SIL's replay
+//! (episodes, episodes' frames, buffer requests and answers, rollouts, weights), the
+//! buffer's log records and snapshots, the actors' outbox files, learner and trainer checkpoints, PPO+SIL's replay
 //! file, framed files and experiment configs. Each takes `FUZZ_INPUTS` inputs (default 100,000 in the test suite;
 //! `deploy/fuzz.sh` runs 1,000,000 each, optimised): mutations of
 //! valid ones (bit flips, odd bytes, cuts, insertions, repeats, huge length prefixes) with
@@ -71,11 +71,12 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// when measured (100,000 inputs in the test suite, 1,000,000 in `deploy/fuzz.sh`; the
 /// share is the same). Normal variation stays far above it; a seed that no longer decodes,
 /// or a checksum repair that no longer makes checksums right, falls to near zero.
-const MIN_ACCEPTED_PER_MILLION: [(&str, usize); 14] = [
+const MIN_ACCEPTED_PER_MILLION: [(&str, usize); 15] = [
     ("episode", 24_000),            // measured 60,920
     ("buffer request", 6_500),      // 16,260
     ("buffer answer", 12_500),      // 31,000
     ("rollout", 33_000),            // 84,060 with the segment check
+    ("episode frames", 16_000),     // 40,540
     ("weights message", 700),       // 1,800: the weights inside keep their own checksum
     ("policy weights", 28_000),     // 69,850
     ("trainer checkpoint", 16_500), // 41,850
@@ -415,6 +416,32 @@ fn ipc_rollouts() {
     fuzz("rollout", &seeds, no_repair, |b| {
         codec::decode::<Rollout>(b)
             .is_ok_and(|r| r.segments.iter().all(|s| check_segment(s, &layout).is_ok()))
+    });
+}
+
+#[test]
+fn ipc_episode_frames() {
+    let seeds: Vec<Vec<u8>> = [1usize, 3, 6]
+        .iter()
+        .map(|&steps| {
+            let mut packer = protocol::FramePacker::new(16, 4);
+            for t in 0..steps as u8 {
+                let stack: Vec<u8> = (0..4u8).flat_map(|i| [t + i; 16]).collect();
+                packer.push(&stack);
+            }
+            codec::encode(&protocol::EpisodeFrames {
+                actor: 1,
+                env: 2,
+                episode: 3,
+                frames: packer.take(),
+            })
+        })
+        .collect();
+    fuzz("episode frames", &seeds, no_repair, |b| {
+        codec::decode::<protocol::EpisodeFrames>(b).is_ok_and(|f| {
+            let steps = f.frames.len();
+            f.frames.check(steps).is_ok() && f.frames.window(0..steps).is_ok()
+        })
     });
 }
 
