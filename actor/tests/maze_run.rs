@@ -3,8 +3,7 @@
 //! episodes, rollouts and updates carry continuous actions end to end.
 #![cfg(feature = "mujoco")]
 
-use integration_tests::{SMALL, dump, processes_of, scratch_dir, unique_run};
-use serde_json::Value;
+use integration_tests::{SMALL, dump, processes_of, scratch_dir, train, unique_run};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/point_maze_a.toml");
 const MAP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../envs/maps/point_maze_a.txt");
@@ -29,14 +28,7 @@ fn a_point_maze_run_trains_on_continuous_actions_end_to_end() {
         &map,
     ];
     args.extend(SMALL);
-    let out = integration_tests::run("dtsil-run", &args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = train(&args, &dir);
     assert_eq!(summary["env"], "point-maze");
     assert_eq!(summary["rejected"], serde_json::json!({}), "{summary}");
     assert!(summary["updates"].as_u64().unwrap() >= 2, "{summary}");

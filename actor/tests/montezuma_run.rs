@@ -4,8 +4,7 @@
 //! term on the frames the buffer keeps with its episodes.
 #![cfg(feature = "atari")]
 
-use integration_tests::{SMALL, dump, processes_of, scratch_dir, unique_run};
-use serde_json::Value;
+use integration_tests::{SMALL, dump, metrics, processes_of, scratch_dir, train, unique_run};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/montezuma.toml");
 
@@ -28,14 +27,7 @@ fn ppo_exp_trains_the_pixel_policy_on_the_rollouts_frames() {
         "1600",
     ];
     args.extend(SMALL);
-    let out = integration_tests::run("dtsil-run", &args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = train(&args, &dir);
     assert_eq!(summary["env"], "montezuma");
     assert_eq!(summary["algo"], "ppo-exp");
     // Every rollout passed the learner's checks, frames included, and was trained on.
@@ -85,25 +77,14 @@ fn dtsil_exp_imitates_the_buffers_trajectories_on_their_frames() {
         "2400",
     ];
     args.extend(SMALL);
-    let out = integration_tests::run("dtsil-run", &args);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let summary = train(&args, &dir);
     assert_eq!(summary["algo"], "dtsil-exp");
     // Every episode's frames fitted it (no `bad_frames`), and every rollout was taken.
     assert_eq!(summary["rejected"], serde_json::json!({}), "{summary}");
     // Once the buffer held episodes, the SL term trained on their windows' frames.
-    let metrics = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
-    let with_sl = metrics
-        .lines()
-        .map(|l| serde_json::from_str::<Value>(l).unwrap())
-        .filter(|m| m["sl_accuracy"].is_number())
-        .count();
-    assert!(with_sl >= 1, "no update trained the SL term: {metrics}");
+    let metrics = metrics(&dir);
+    let with_sl = metrics.iter().filter(|m| m.sl_accuracy.is_some()).count();
+    assert!(with_sl >= 1, "no update trained the SL term: {metrics:?}");
     let left = processes_of(&run);
     assert!(left.is_empty(), "left running: {left}");
 }

@@ -49,7 +49,12 @@ fn final_grid(o: &Observation) -> Option<(usize, usize)> {
 
 /// Why an observation shape cannot feed the torso, if it cannot.
 pub(crate) fn check_shape(o: &Observation) -> Result<(), String> {
-    if o.channels == 0 || o.len() > u32::MAX as usize {
+    // From the wire the sides can be anything: their product must not overflow.
+    let len = o
+        .channels
+        .checked_mul(o.height)
+        .and_then(|n| n.checked_mul(o.width));
+    if o.channels == 0 || len.is_none_or(|n| n > u32::MAX as usize) {
         return Err(format!(
             "observation of {} × {} × {} is out of range",
             o.channels, o.height, o.width
@@ -202,5 +207,11 @@ mod tests {
             ..Observation::ATARI
         };
         assert!(check_shape(&none).is_err());
+        let huge = Observation {
+            channels: 0xFFFF_0000,
+            height: 0xFFFF_FFFF,
+            width: 255,
+        };
+        assert!(check_shape(&huge).unwrap_err().contains("out of range"));
     }
 }

@@ -316,6 +316,18 @@ fn collect(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
     }
 }
 
+/// Runs `dtsil-run` with `args` (whose run folder is `dir`) to its end, which must be a
+/// success, and returns the run's summary.json.
+pub fn train(args: &[&str], dir: &Path) -> Value {
+    let out = run("dtsil-run", args);
+    assert!(
+        out.status.success(),
+        "dtsil-run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
 /// The learner's metrics of a run folder, a JSON object per update.
 pub fn metrics(dir: &Path) -> Vec<Metrics> {
     protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE)).unwrap()
