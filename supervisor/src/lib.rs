@@ -45,6 +45,10 @@ pub struct Plan {
 pub fn supervise(plan: &Plan) -> Result<Summary, SupervisorError> {
     let config_text = validate::check(plan)?;
     prepare_run_folder(&plan.run_dir, &config_text)?;
+    if let Some(demos) = &plan.demos {
+        // A demonstration the env refuses stops the run before any process starts.
+        demos_command(plan, demos, DemosStep::Check)?;
+    }
     let mut members = Vec::new();
     let mut metrics = MetricsTail::new(&plan.run_dir.join(run_folder::METRICS_FILE));
     let watched = (|| {
@@ -53,7 +57,7 @@ pub fn supervise(plan: &Plan) -> Result<Summary, SupervisorError> {
             if role == Role::Buffer
                 && let Some(demos) = &plan.demos
             {
-                send_demos(plan, demos)?;
+                demos_command(plan, demos, DemosStep::Send)?;
             }
         }
         watch(plan, &mut members, &mut metrics)
@@ -87,15 +91,29 @@ fn prepare_run_folder(dir: &Path, config_text: &str) -> Result<(), SupervisorErr
     fs::write(&path, config_text).map_err(|source| SupervisorError::Write { path, source })
 }
 
-/// `dtsil-actor demos`: the user's demonstrations replayed and in the buffer (its output
-/// in `demos.log`). A continued run sends them again, and the buffer's ledger refuses them
-/// as duplicates.
-fn send_demos(plan: &Plan, demos: &Path) -> Result<(), SupervisorError> {
+/// What [`demos_command`] does with the user's demonstrations.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum DemosStep {
+    /// Replay them only (before any process starts).
+    Check,
+    /// Replay them and send them to the buffer service.
+    Send,
+}
+
+/// `dtsil-actor demos`: the user's demonstrations replayed and, at [`DemosStep::Send`], in
+/// the buffer (its output in `demos.log`). A continued run sends them again, and the
+/// buffer's ledger refuses them as duplicates.
+fn demos_command(plan: &Plan, demos: &Path, step: DemosStep) -> Result<(), SupervisorError> {
     let log = plan.run_dir.join(DEMOS_LOG);
-    let output = Command::new(plan.bin_dir.join("dtsil-actor"))
+    let mut command = Command::new(plan.bin_dir.join("dtsil-actor"));
+    command
         .arg("demos")
         .args(["--run", plan.run.as_str(), "--config"])
-        .arg(plan.run_dir.join(run_folder::CONFIG_FILE))
+        .arg(plan.run_dir.join(run_folder::CONFIG_FILE));
+    if step == DemosStep::Check {
+        command.arg("--check");
+    }
+    let output = command
         .arg(demos)
         .output()
         .map_err(|source| SupervisorError::Start {
@@ -107,6 +125,9 @@ fn send_demos(plan: &Plan, demos: &Path) -> Result<(), SupervisorError> {
         path: log.clone(),
         source,
     })?;
+    if output.status.success() && step == DemosStep::Check {
+        return Ok(());
+    }
     if output.status.success() {
         let stdout = String::from_utf8_lossy(&output.stdout);
         tracing::info!(
@@ -127,7 +148,7 @@ fn send_demos(plan: &Plan, demos: &Path) -> Result<(), SupervisorError> {
     })
 }
 
-/// Where `send_demos` keeps what the replay printed.
+/// Where `demos_command` keeps what the replay printed.
 const DEMOS_LOG: &str = "demos.log";
 
 /// Polls the buffer once a second, restarts members that died and shows the progress

@@ -42,6 +42,10 @@ struct DemosArgs {
     /// Override one config value, e.g. `--set env.warmup=0` (repeatable).
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     overrides: Vec<String>,
+    /// Replay and report the demonstrations without sending them (what dtsil-run does
+    /// before it starts any process).
+    #[arg(long)]
+    check: bool,
     /// The demonstrations file.
     file: PathBuf,
 }
@@ -205,7 +209,9 @@ fn demos_command(args: DemosArgs) -> Result<(), String> {
             .map_err(|e| e.to_string())?;
     let demos = actor::demos::read(&args.file).map_err(|e| e.to_string())?;
     let episodes = actor::demos::replay_all(&config, &demos).map_err(|e| e.to_string())?;
-    actor::demos::send(&args.run, &episodes).map_err(|e| e.to_string())?;
+    if !args.check {
+        actor::demos::send(&args.run, &episodes).map_err(|e| e.to_string())?;
+    }
     for (i, actor::demos::Replayed { episode, .. }) in episodes.iter().enumerate() {
         let total: f64 = episode.steps.iter().map(|s| f64::from(s.reward)).sum();
         println!(
