@@ -3,32 +3,15 @@
 //! episodes, rollouts and updates carry continuous actions end to end.
 #![cfg(feature = "mujoco")]
 
-use integration_tests::{SMALL, dump, processes_of, scratch_dir, train, unique_run};
+use integration_tests::{dump, processes_of, train_small};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/point_maze_a.toml");
 const MAP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../envs/maps/point_maze_a.txt");
 
 #[test]
 fn a_point_maze_run_trains_on_continuous_actions_end_to_end() {
-    let run = unique_run("maze");
-    let dir = scratch_dir(&run).join("run");
     let map = format!("env.map={MAP}");
-    let mut args = vec![
-        "--config",
-        CONFIG,
-        "--run",
-        &run,
-        "--run-dir",
-        dir.to_str().unwrap(),
-        "--actors",
-        "2",
-        "--steps",
-        "8000",
-        "--set",
-        &map,
-    ];
-    args.extend(SMALL);
-    let summary = train(&args, &dir);
+    let (run, dir, summary) = train_small("maze", CONFIG, 8000, &["--set", &map]);
     assert_eq!(summary["env"], "point-maze");
     assert_eq!(summary["rejected"], serde_json::json!({}), "{summary}");
     assert!(summary["updates"].as_u64().unwrap() >= 2, "{summary}");

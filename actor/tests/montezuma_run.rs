@@ -4,30 +4,13 @@
 //! term on the frames the buffer keeps with its episodes.
 #![cfg(feature = "atari")]
 
-use integration_tests::{SMALL, dump, metrics, processes_of, scratch_dir, train, unique_run};
+use integration_tests::{dump, metrics, processes_of, train_small};
 
 const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/montezuma.toml");
 
 #[test]
 fn ppo_exp_trains_the_pixel_policy_on_the_rollouts_frames() {
-    let run = unique_run("atari");
-    let dir = scratch_dir(&run).join("run");
-    let mut args = vec![
-        "--config",
-        CONFIG,
-        "--algo",
-        "ppo-exp",
-        "--run",
-        &run,
-        "--run-dir",
-        dir.to_str().unwrap(),
-        "--actors",
-        "2",
-        "--steps",
-        "1600",
-    ];
-    args.extend(SMALL);
-    let summary = train(&args, &dir);
+    let (run, dir, summary) = train_small("atari", CONFIG, 1600, &["--algo", "ppo-exp"]);
     assert_eq!(summary["env"], "montezuma");
     assert_eq!(summary["algo"], "ppo-exp");
     // Every rollout passed the learner's checks, frames included, and was trained on.
@@ -62,22 +45,7 @@ fn ppo_exp_trains_the_pixel_policy_on_the_rollouts_frames() {
 
 #[test]
 fn dtsil_exp_imitates_the_buffers_trajectories_on_their_frames() {
-    let run = unique_run("atari-sl");
-    let dir = scratch_dir(&run).join("run");
-    let mut args = vec![
-        "--config",
-        CONFIG,
-        "--run",
-        &run,
-        "--run-dir",
-        dir.to_str().unwrap(),
-        "--actors",
-        "2",
-        "--steps",
-        "2400",
-    ];
-    args.extend(SMALL);
-    let summary = train(&args, &dir);
+    let (run, dir, summary) = train_small("atari-sl", CONFIG, 2400, &[]);
     assert_eq!(summary["algo"], "dtsil-exp");
     // Every episode's frames fitted it (no `bad_frames`), and every rollout was taken.
     assert_eq!(summary["rejected"], serde_json::json!({}), "{summary}");

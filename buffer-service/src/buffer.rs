@@ -74,8 +74,8 @@ impl TrajectoryBuffer {
         self.update_with_frames(episode, None);
     }
 
-    /// [`TrajectoryBuffer::update`] keeping `frames` (o_t before each step, checked against
-    /// the episode) with the stored part of the episode.
+    /// [`TrajectoryBuffer::update`] keeping `frames` (o_t before each step; the caller has
+    /// checked that they fit the episode) with the stored part of the episode.
     pub fn update_with_frames(&mut self, episode: &Episode, frames: Option<PackedFrames>) {
         let key = self.state.episodes_ingested;
         *self.state.start_visits.entry(episode.start).or_default() += 1;

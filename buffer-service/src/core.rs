@@ -16,8 +16,9 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 /// The most windows one SL request may ask for.
 pub const MAX_SL_BATCH: u32 = 4096;
 
-/// Episodes' frames that may wait for their episodes (a sync round's, at most); beyond it
-/// the oldest go, and their episodes are kept without frames.
+/// Episodes' frames that may wait for their episodes (in sync mode a round's episodes wait
+/// for its commit: 16 actors × 16 envs); beyond it the oldest go, and their episodes are
+/// kept without frames.
 pub const MAX_PENDING_FRAMES: usize = 256;
 
 /// (actor, env, episode): which episode frames belong to.
@@ -61,6 +62,10 @@ impl BufferCore {
     pub fn accept_frames(&mut self, bytes: &[u8]) {
         match codec::decode::<EpisodeFrames>(bytes) {
             Ok(f) => {
+                // A restarted actor numbers on from what the buffer has: frames of an
+                // episode it never sent are replaced by the ones of the episode it sends.
+                let key = (f.actor, f.env, f.episode);
+                self.pending_frames.retain(|(k, _)| *k != key);
                 if self.pending_frames.len() == MAX_PENDING_FRAMES {
                     let ((actor, env, episode), _) = self.pending_frames.pop_front().expect("full");
                     tracing::warn!(
@@ -72,6 +77,12 @@ impl BufferCore {
             }
             Err(why) => self.reject(why),
         }
+    }
+
+    /// Forgets the frames of an episode that is refused.
+    pub fn discard_frames(&mut self, h: &protocol::EpisodeHeader) {
+        self.pending_frames
+            .retain(|(key, _)| *key != (h.actor, h.env, h.episode));
     }
 
     /// The frames that came for `episode`, if they fit it (frames that do not are counted
@@ -274,5 +285,15 @@ mod tests {
         assert!(core.frames_for(&ep).is_none(), "the oldest was dropped");
         ep.header.episode = 11;
         assert!(core.frames_for(&ep).is_some());
+        // The same episode's frames again (a restarted actor's): the newest count.
+        core.accept_frames(&frames_message(5, 2));
+        core.accept_frames(&frames_message(5, 3));
+        ep.header.episode = 5;
+        assert_eq!(core.frames_for(&ep).map(|f| f.len()), Some(3));
+        // A refused episode's frames do not wait on.
+        core.accept_frames(&frames_message(6, 3));
+        ep.header.episode = 6;
+        core.discard_frames(&ep.header);
+        assert!(core.frames_for(&ep).is_none());
     }
 }

@@ -104,6 +104,10 @@ pub struct WindowShape {
     pub align: usize,
 }
 
+/// The most frame bytes one SL answer carries (the learner's 32 windows of 8 Atari steps
+/// take about 2 MB).
+pub const MAX_SL_FRAME_BYTES: usize = 64 << 20;
+
 /// Windows of stored trajectories for the supervised objective (Eq. 3): the trajectories are
 /// drawn as Alg. 3 draws demonstrations, each window starts at a uniformly drawn multiple of
 /// `align` within its trajectory and holds up to `window` actions, its embeddings running on
@@ -122,6 +126,7 @@ pub fn sl_batch(
     } = shape;
     let (window, align) = (window.max(1), align.max(1));
     let mut out = Vec::with_capacity(batch);
+    let mut frame_bytes = 0usize;
     for _ in 0..batch {
         let Some((_, i)) = sample_entry(buffer, config, rng) else {
             break;
@@ -143,10 +148,13 @@ pub fn sl_batch(
             trajectory_len: len as u32,
             embeddings: (s..=end).map(embedding_at).collect(),
             actions: steps[s..s + w].iter().map(|st| st.action).collect(),
-            // Checked when the episode was taken, so they unpack.
+            // Checked when the episode was taken, so they unpack; past the answer's
+            // bound the windows go without (the learner leaves them out).
             frames: buffer
                 .trajectory_frames(i)
+                .filter(|_| frame_bytes < MAX_SL_FRAME_BYTES)
                 .and_then(|f| f.window(s..s + w).ok())
+                .inspect(|f| frame_bytes += f.bytes.len())
                 .unwrap_or_default(),
         });
     }

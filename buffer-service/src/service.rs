@@ -73,9 +73,13 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
         wakeup.wait(wait)?;
         loop {
             let mut taken = 0;
-            // Before the episodes: an actor sends an episode's frames first.
-            frames.drain(usize::MAX, |_, bytes| core.accept_frames(bytes))?;
+            let mut frames_error = None;
             episodes.drain(EPISODES_PER_TURN, |sender, bytes| {
+                // An actor sends an episode's frames before the episode: whatever frames
+                // have come are taken before each episode.
+                if let Err(e) = frames.drain(usize::MAX, |_, f| core.accept_frames(f)) {
+                    frames_error.get_or_insert(e);
+                }
                 taken += 1;
                 core.note_received(sender);
                 if let Err(e) = accept(&mut core, &mut store, bytes) {
@@ -83,6 +87,9 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
                 }
             })?;
             if let Some(e) = store_error.take() {
+                return Err(e.into());
+            }
+            if let Some(e) = frames_error {
                 return Err(e.into());
             }
             snapshot_due |= taken > 0;
@@ -145,19 +152,24 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 /// has this protocol's version, passes the checks and is not in the buffer already; logged
 /// before it changes the buffer.
 fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), PersistError> {
-    let episode = match codec::decode::<Episode>(bytes).and_then(|ep| {
-        core.check(&ep)?;
-        if core.ledger.has(&ep.header) {
-            return Err(protocol::Rejection::Duplicate);
-        }
-        Ok(ep)
-    }) {
+    let episode = match codec::decode::<Episode>(bytes) {
         Ok(ep) => ep,
         Err(why) => {
             core.reject(why);
             return Ok(());
         }
     };
+    let checked = core.check(&episode).and_then(|()| {
+        if core.ledger.has(&episode.header) {
+            return Err(protocol::Rejection::Duplicate);
+        }
+        Ok(())
+    });
+    if let Err(why) = checked {
+        core.discard_frames(&episode.header);
+        core.reject(why);
+        return Ok(());
+    }
     if episode.header.round.is_some() {
         core.hold(episode, codec::body(bytes));
         return Ok(());

@@ -122,7 +122,14 @@ impl<'a> BufferRequests<'a> {
         match self.ask_unless_away(&request)? {
             None => Ok(None),
             Some(BufferResponse::SlBatch(windows)) if windows.is_empty() => Ok(None),
-            Some(BufferResponse::SlBatch(windows)) => Ok(Some(windows)),
+            // Only windows of the shape asked for: a longer one would size the batch.
+            Some(BufferResponse::SlBatch(windows)) => Ok(Some(
+                windows
+                    .into_iter()
+                    .filter(|w| w.actions.len() <= step as usize)
+                    .take(dtsil.sl_batch)
+                    .collect(),
+            )),
             Some(other) => Err(unexpected("SL batch", &other)),
         }
     }

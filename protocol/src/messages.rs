@@ -103,7 +103,8 @@ pub struct SlWindow {
     pub embeddings: Vec<Embedding>,
     pub actions: Vec<Action>,
     /// A pixel env's o_t before each of `actions`, when the buffer has the episode's frames
-    /// (empty otherwise: the env has none, or the episode came back from disk).
+    /// (empty otherwise: the env has none, the episode came back from disk or its frames
+    /// were lost or refused on the way, or the answer holds its most frames already).
     pub frames: crate::FrameSequence,
 }
 

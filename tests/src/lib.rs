@@ -328,6 +328,36 @@ pub fn train(args: &[&str], dir: &Path) -> Value {
     serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
+/// A small training run of `config`: two actors with [`SMALL`]'s batch, `steps` env steps,
+/// `extra` arguments, in a fresh folder of a fresh run tagged `tag`. Returns the run id,
+/// its folder and its summary.json.
+pub fn train_small(
+    tag: &str,
+    config: &str,
+    steps: u64,
+    extra: &[&str],
+) -> (String, PathBuf, Value) {
+    let run = unique_run(tag);
+    let dir = scratch_dir(&run).join("run");
+    let steps = steps.to_string();
+    let mut args = vec![
+        "--config",
+        config,
+        "--run",
+        &run,
+        "--run-dir",
+        dir.to_str().unwrap(),
+        "--actors",
+        "2",
+        "--steps",
+        &steps,
+    ];
+    args.extend(SMALL);
+    args.extend(extra);
+    let summary = train(&args, &dir);
+    (run, dir, summary)
+}
+
 /// The learner's metrics of a run folder, a JSON object per update.
 pub fn metrics(dir: &Path) -> Vec<Metrics> {
     protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE)).unwrap()

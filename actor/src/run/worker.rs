@@ -324,14 +324,13 @@ impl<'a> Actor<'a> {
                         episode: episode.header.episode,
                         frames: packer.take(),
                     };
-                    match sender.send(&frames, FRAMES_TIMEOUT) {
-                        Ok(()) => {}
-                        Err(IpcError::Terminated) => return Ok(Flow::Stop),
-                        // Best effort: the episode itself goes through the outbox.
-                        Err(e) => tracing::warn!(
+                    // Best effort, and never in the episode's way: the episode goes to the
+                    // outbox below whatever becomes of its frames.
+                    if let Err(e) = sender.send(&frames, FRAMES_TIMEOUT) {
+                        tracing::warn!(
                             "env {i}'s episode {} goes without its frames: {e}",
                             episode.header.episode
-                        ),
+                        );
                     }
                 }
                 if self.buffer.finish(&episode)? == Flow::Stop {
