@@ -39,8 +39,14 @@ fn a_point_maze_run_trains_on_continuous_actions_end_to_end() {
             // Maze A's totals: nothing, the key, key and a door, all three.
             assert!([0, 1, 3, 9].contains(&e[2]), "{e:?}");
         }
+        // A step's events: the key 1, a door 2, the treasure 6. An agent step is 10
+        // physics steps, so the key and the upper door right above it can fall in one
+        // (1 + 2), as can the lower door and the treasure beside it (2 + 6).
         for r in episode["rewards"].as_array().unwrap() {
-            assert!([0.0, 1.0, 2.0, 6.0].contains(&r.as_f64().unwrap()), "{r}");
+            assert!(
+                [0.0, 1.0, 2.0, 3.0, 6.0, 8.0].contains(&r.as_f64().unwrap()),
+                "{r}"
+            );
         }
     }
     assert!(
