@@ -102,14 +102,11 @@ pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Repla
             if let Some(noops) = demo.noops {
                 env.fix_noops(noops).map_err(start)?;
             }
-            let mut packer = env
-                .observation_shape()
-                .map(|[channels, height, width]| FramePacker::new(height * width, channels));
-            let mut observation = Vec::new();
+            let shape = env.observation_shape();
+            let mut packer = shape.map(FramePacker::of_shape);
+            let mut observation = vec![0u8; shape.map_or(0, |[c, h, w]| c * h * w)];
             let record = |env: &dyn envs::Env| {
                 if let Some(packer) = &mut packer {
-                    let [c, h, w] = env.observation_shape().expect("a pixel env");
-                    observation.resize(c * h * w, 0);
                     env.write_observation(&mut observation);
                     packer.push(&observation);
                 }

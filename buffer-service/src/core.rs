@@ -65,15 +65,14 @@ impl BufferCore {
                 // A restarted actor numbers on from what the buffer has: frames of an
                 // episode it never sent are replaced by the ones of the episode it sends.
                 let key = (f.actor, f.env, f.episode);
-                self.pending_frames.retain(|(k, _)| *k != key);
+                self.forget_frames(key);
                 if self.pending_frames.len() == MAX_PENDING_FRAMES {
                     let ((actor, env, episode), _) = self.pending_frames.pop_front().expect("full");
                     tracing::warn!(
                         "frames of actor {actor}'s env {env} episode {episode} waited too long for their episode: dropped"
                     );
                 }
-                self.pending_frames
-                    .push_back(((f.actor, f.env, f.episode), f.frames));
+                self.pending_frames.push_back((key, f.frames));
             }
             Err(why) => self.reject(why),
         }
@@ -81,8 +80,11 @@ impl BufferCore {
 
     /// Forgets the frames of an episode that is refused.
     pub fn discard_frames(&mut self, h: &protocol::EpisodeHeader) {
-        self.pending_frames
-            .retain(|(key, _)| *key != (h.actor, h.env, h.episode));
+        self.forget_frames((h.actor, h.env, h.episode));
+    }
+
+    fn forget_frames(&mut self, key: FramesKey) {
+        self.pending_frames.retain(|(k, _)| *k != key);
     }
 
     /// The frames that came for `episode`, if they fit it (frames that do not are counted

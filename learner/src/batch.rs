@@ -162,7 +162,7 @@ fn check_frames(s: &RolloutSegment, layout: &Layout) -> Result<(), String> {
         None if f.is_empty() && f.bytes.is_empty() => Ok(()),
         None => Err("frames for a policy that reads no observation".into()),
         Some(o) => {
-            if (f.frame_len as usize, f.stack as usize) != (o.height * o.width, o.channels) {
+            if !frames_of(f.frame_len, f.stack, &o) {
                 return Err(format!(
                     "frames of {} bytes in stacks of {}, the policy reads {} of {} × {}",
                     f.frame_len, f.stack, o.channels, o.height, o.width
@@ -293,10 +293,15 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
     batch
 }
 
+/// Whether frames of `frame_len` bytes in stacks of `stack` are observations of shape `o`.
+fn frames_of(frame_len: u32, stack: u32, o: &policy::Observation) -> bool {
+    (frame_len as usize, stack as usize) == (o.height * o.width, o.channels)
+}
+
 /// A window's stacks, one per action, when it carries them in the policy's shape.
 fn window_stacks<'a>(w: &'a SlWindow, o: &policy::Observation) -> Option<Vec<&'a [u8]>> {
     let f = &w.frames;
-    let shape = (f.frame_len as usize, f.stack as usize) == (o.height * o.width, o.channels);
+    let shape = frames_of(f.frame_len, f.stack, o);
     let stacks = f.stacks().ok()?;
     (shape && stacks.len() == w.actions.len()).then_some(stacks)
 }

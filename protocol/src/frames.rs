@@ -15,6 +15,29 @@ pub const MAX_FRAME_BYTES: u32 = 1 << 16;
 /// The most frames a stack may declare.
 pub const MAX_STACK: u32 = 16;
 
+/// `frame_len` and `stack` as sizes, when they are within the bounds a sequence from the
+/// wire may declare.
+fn sizes(frame_len: u32, stack: u32) -> Result<(usize, usize), String> {
+    if (1..=MAX_FRAME_BYTES).contains(&frame_len) && (1..=MAX_STACK).contains(&stack) {
+        Ok((frame_len as usize, stack as usize))
+    } else {
+        Err(format!(
+            "frames of {frame_len} bytes in stacks of {stack} (at most {MAX_FRAME_BYTES} and {MAX_STACK})"
+        ))
+    }
+}
+
+/// What a step whose stack is `observation` carries, given the stack of the step recorded
+/// before it (`None` for a first step): only the newest frame when that stack, shifted by
+/// one frame, leads to this one; the whole stack otherwise. The second value says which.
+fn carried<'a>(previous: Option<&[u8]>, observation: &'a [u8], frame: usize) -> (&'a [u8], bool) {
+    let older = observation.len() - frame;
+    match previous {
+        Some(p) if p[p.len() - older..] == observation[..older] => (&observation[older..], false),
+        _ => (observation, true),
+    }
+}
+
 /// The stacked observations of a segment's steps, oldest frame first in each stack.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub struct FrameSequence {
@@ -29,6 +52,12 @@ pub struct FrameSequence {
 }
 
 impl FrameSequence {
+    /// An empty sequence for observations of `shape` (channels, height, width), as an env's
+    /// `observation_shape` gives it.
+    pub fn of_shape([channels, height, width]: [usize; 3]) -> Self {
+        FrameSequence::new(height * width, channels)
+    }
+
     /// An empty sequence of stacks of `stack` frames of `frame_len` bytes.
     pub fn new(frame_len: usize, stack: usize) -> Self {
         FrameSequence {
@@ -58,38 +87,22 @@ impl FrameSequence {
     /// # Panics
     /// If `observation` is not one stack.
     pub fn push(&mut self, observation: &[u8]) {
-        let (frame, whole) = (self.frame_len as usize, self.stack_bytes());
-        assert_eq!(observation.len(), whole, "one stack of frames");
-        let older = whole - frame;
-        let continues =
-            !self.is_empty() && self.bytes[self.bytes.len() - older..] == observation[..older];
-        if continues {
-            self.bytes.extend_from_slice(&observation[older..]);
-        } else {
-            self.bytes.extend_from_slice(observation);
-        }
-        self.whole.push(!continues);
+        assert_eq!(observation.len(), self.stack_bytes(), "one stack of frames");
+        // The carried bytes end in the last step's stack.
+        let previous = (!self.is_empty()).then_some(self.bytes.as_slice());
+        let (carried, whole) = carried(previous, observation, self.frame_len as usize);
+        self.bytes.extend_from_slice(carried);
+        self.whole.push(whole);
     }
 
     /// Each step's stack in order, as slices of the carried bytes; an error names what
     /// does not add up in a sequence from the wire.
     pub fn stacks(&self) -> Result<Vec<&[u8]>, String> {
-        let (frame, whole) = (self.frame_len as usize, self.stack_bytes());
         if self.is_empty() && self.bytes.is_empty() {
             return Ok(Vec::new());
         }
-        if frame == 0
-            || self.stack == 0
-            || self.frame_len > MAX_FRAME_BYTES
-            || self.stack > MAX_STACK
-        {
-            return Err(format!(
-                "{} steps of frames of {} bytes in stacks of {}",
-                self.len(),
-                self.frame_len,
-                self.stack
-            ));
-        }
+        let (frame, stack) = sizes(self.frame_len, self.stack)?;
+        let whole = frame * stack;
         let mut end = 0usize;
         let mut stacks = Vec::with_capacity(self.len());
         for (step, &w) in self.whole.iter().enumerate() {
@@ -126,22 +139,13 @@ pub struct PackedFrames {
     pub frames: Vec<Vec<u8>>,
 }
 
-impl PackedFrames {
-    /// Compresses `seq`'s frames.
-    pub fn pack(seq: &FrameSequence) -> Self {
-        let frame = (seq.frame_len as usize).max(1);
-        PackedFrames {
-            frame_len: seq.frame_len,
-            stack: seq.stack,
-            whole: seq.whole.clone(),
-            frames: seq
-                .bytes
-                .chunks(frame)
-                .map(lz4_flex::compress_prepend_size)
-                .collect(),
-        }
-    }
+/// Whether a packed frame says it unpacks to `frame_len` bytes (its prepended length), so
+/// unpacking it allocates no more than that.
+fn declares(packed: &[u8], frame_len: u32) -> bool {
+    packed.len() >= 4 && packed[..4] == frame_len.to_le_bytes()
+}
 
+impl PackedFrames {
     /// Steps recorded.
     pub fn len(&self) -> usize {
         self.whole.len()
@@ -178,14 +182,7 @@ impl PackedFrames {
         if self.is_empty() {
             return Ok(());
         }
-        if !(1..=MAX_FRAME_BYTES).contains(&self.frame_len)
-            || !(1..=MAX_STACK).contains(&self.stack)
-        {
-            return Err(format!(
-                "frames of {} bytes in stacks of {} (at most {MAX_FRAME_BYTES} and {MAX_STACK})",
-                self.frame_len, self.stack
-            ));
-        }
+        sizes(self.frame_len, self.stack)?;
         let ends = self.ends();
         if ends[0] < self.stack as usize || ends.last() != Some(&self.frames.len()) {
             return Err(format!(
@@ -193,8 +190,7 @@ impl PackedFrames {
                 self.frames.len()
             ));
         }
-        let size = self.frame_len.to_le_bytes();
-        if self.frames.iter().any(|f| f.len() < 4 || f[..4] != size) {
+        if !self.frames.iter().all(|f| declares(f, self.frame_len)) {
             return Err(format!(
                 "a frame that does not unpack to {} bytes",
                 self.frame_len
@@ -216,18 +212,9 @@ impl PackedFrames {
     /// (call [`PackedFrames::check`] on frames from the wire first).
     pub fn window(&self, range: std::ops::Range<usize>) -> Result<FrameSequence, String> {
         let ends = self.ends();
-        let (frame, stack) = (self.frame_len as usize, self.stack as usize);
-        if !(1..=MAX_FRAME_BYTES).contains(&self.frame_len)
-            || !(1..=MAX_STACK).contains(&self.stack)
-        {
-            return Err(format!(
-                "frames of {} bytes in stacks of {}",
-                self.frame_len, self.stack
-            ));
-        }
+        let (frame, stack) = sizes(self.frame_len, self.stack)?;
         let mut seq = FrameSequence::new(frame, stack);
         let mut observation = Vec::new();
-        let size = self.frame_len.to_le_bytes();
         for step in range {
             let end = *ends
                 .get(step)
@@ -241,7 +228,7 @@ impl PackedFrames {
                 .get(first..end)
                 .ok_or("fewer frames than steps")?
             {
-                if f.len() < 4 || f[..4] != size {
+                if !declares(f, self.frame_len) {
                     return Err(format!("a frame that does not unpack to {frame} bytes"));
                 }
                 let unpacked = lz4_flex::decompress_size_prepended(f)
@@ -267,6 +254,12 @@ pub struct FramePacker {
 }
 
 impl FramePacker {
+    /// A packer for observations of `shape` (channels, height, width), as an env's
+    /// `observation_shape` gives it.
+    pub fn of_shape([channels, height, width]: [usize; 3]) -> Self {
+        FramePacker::new(height * width, channels)
+    }
+
     /// A packer for stacks of `stack` frames of `frame_len` bytes.
     pub fn new(frame_len: usize, stack: usize) -> Self {
         FramePacker {
@@ -285,21 +278,19 @@ impl FramePacker {
     /// If `observation` is not one stack.
     pub fn push(&mut self, observation: &[u8]) {
         let frame = self.packed.frame_len as usize;
-        let whole = frame * self.packed.stack as usize;
-        assert_eq!(observation.len(), whole, "one stack of frames");
-        let older = whole - frame;
-        let continues = !self.last.is_empty() && self.last[frame..] == observation[..older];
-        let carried = if continues {
-            &observation[older..]
-        } else {
-            observation
-        };
+        assert_eq!(
+            observation.len(),
+            frame * self.packed.stack as usize,
+            "one stack of frames"
+        );
+        let previous = (!self.last.is_empty()).then_some(self.last.as_slice());
+        let (carried, whole) = carried(previous, observation, frame);
         self.packed.frames.extend(
             carried
                 .chunks_exact(frame)
                 .map(lz4_flex::compress_prepend_size),
         );
-        self.packed.whole.push(!continues);
+        self.packed.whole.push(whole);
         self.last.clear();
         self.last.extend_from_slice(observation);
     }
@@ -332,6 +323,20 @@ pub struct EpisodeFrames {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `seq`'s frames compressed one by one, as the packer should hold them.
+    fn pack(seq: &FrameSequence) -> PackedFrames {
+        PackedFrames {
+            frame_len: seq.frame_len,
+            stack: seq.stack,
+            whole: seq.whole.clone(),
+            frames: seq
+                .bytes
+                .chunks(seq.frame_len as usize)
+                .map(lz4_flex::compress_prepend_size)
+                .collect(),
+        }
+    }
 
     /// A stack of 3 frames of 2 bytes, frame i filled with `ids[i]`.
     fn stack(ids: [u8; 3]) -> Vec<u8> {
@@ -395,7 +400,7 @@ mod tests {
         for o in &observations {
             seq.push(o);
         }
-        let packed = PackedFrames::pack(&seq);
+        let packed = pack(&seq);
         packed.check(6).unwrap();
         let mut packer = FramePacker::new(2, 3);
         for o in &observations {

@@ -125,16 +125,15 @@ fn demos_command(plan: &Plan, demos: &Path, step: DemosStep) -> Result<(), Super
         path: log.clone(),
         source,
     })?;
-    if output.status.success() && step == DemosStep::Check {
-        return Ok(());
-    }
     if output.status.success() {
-        let stdout = String::from_utf8_lossy(&output.stdout);
-        tracing::info!(
-            "{} demonstrations in the buffer (see {})",
-            stdout.lines().count(),
-            log.display()
-        );
+        if step == DemosStep::Send {
+            let stdout = String::from_utf8_lossy(&output.stdout);
+            tracing::info!(
+                "{} demonstrations in the buffer (see {})",
+                stdout.lines().count(),
+                log.display()
+            );
+        }
         return Ok(());
     }
     let stderr = String::from_utf8_lossy(&output.stderr);

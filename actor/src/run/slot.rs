@@ -55,9 +55,7 @@ impl Slot {
         hidden: usize,
         first_episode: u64,
     ) -> Self {
-        let episode_frames = env
-            .observation_shape()
-            .map(|[channels, height, width]| protocol::FramePacker::new(height * width, channels));
+        let episode_frames = env.observation_shape().map(protocol::FramePacker::of_shape);
         Slot {
             env,
             rng,
@@ -175,12 +173,10 @@ impl Slot {
             RolloutSegment {
                 env: env_index,
                 h0,
-                frames: match self.env.observation_shape() {
-                    Some([channels, height, width]) => {
-                        protocol::FrameSequence::new(height * width, channels)
-                    }
-                    None => protocol::FrameSequence::default(),
-                },
+                frames: self.env.observation_shape().map_or_else(
+                    protocol::FrameSequence::default,
+                    protocol::FrameSequence::of_shape,
+                ),
                 ..RolloutSegment::default()
             },
         )

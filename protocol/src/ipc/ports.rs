@@ -52,6 +52,7 @@ impl Endpoint {
             endpoint: self,
             publisher,
             service,
+            scratch: Vec::new(),
         })
     }
 
@@ -72,7 +73,6 @@ impl Endpoint {
             notifier: self.wake_notifier()?,
             client: self.buffer_client(false)?,
             sent: 0,
-            scratch: Vec::new(),
         })
     }
 
@@ -85,7 +85,6 @@ impl Endpoint {
     pub fn frames_sender(&self) -> Result<FramesSender<'_>, IpcError> {
         Ok(FramesSender {
             publisher: self.reliable_publisher(FRAMES, FRAME_QUEUE, 1 << 20)?,
-            scratch: Vec::new(),
         })
     }
 
@@ -98,7 +97,6 @@ impl Endpoint {
     pub fn rollout_sender(&self) -> Result<RolloutSender<'_>, IpcError> {
         Ok(RolloutSender {
             publisher: self.reliable_publisher(ROLLOUTS, ROLLOUT_QUEUE, 64 * 1024)?,
-            scratch: Vec::new(),
         })
     }
 
@@ -190,9 +188,24 @@ struct ReliablePublisher<'a> {
     endpoint: &'a Endpoint,
     publisher: Publisher<Ipc, [u8], ()>,
     service: &'static str,
+    /// The encoding buffer, reused from message to message.
+    scratch: Vec<u8>,
 }
 
 impl ReliablePublisher<'_> {
+    /// Encodes `message` (in the reused buffer) and sends it as [`Self::send_bytes`] does.
+    fn send<T: serde::Serialize>(
+        &mut self,
+        message: &T,
+        timeout: Duration,
+    ) -> Result<(), IpcError> {
+        let mut bytes = std::mem::take(&mut self.scratch);
+        codec::encode_into(message, &mut bytes);
+        let result = self.send_bytes(&bytes, timeout);
+        self.scratch = bytes;
+        result
+    }
+
     /// Sends `bytes` as one message, retrying until a receiver has it or `timeout` passed.
     fn send_bytes(&self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
         let started = Instant::now();
@@ -236,7 +249,6 @@ pub struct EpisodeSender<'a> {
     /// Asks the buffer how much of what was sent it has taken (see [`Self::flush`]).
     client: BufferClient<'a>,
     sent: u64,
-    scratch: Vec<u8>,
 }
 
 impl EpisodeSender<'_> {
@@ -252,20 +264,23 @@ impl EpisodeSender<'_> {
 
     /// Sends `episode`, retrying until the buffer service has taken it or `timeout` passed.
     pub fn send(&mut self, episode: &Episode, timeout: Duration) -> Result<(), IpcError> {
-        let mut bytes = std::mem::take(&mut self.scratch);
-        codec::encode_into(episode, &mut bytes);
-        let result = self.send_bytes(&bytes, timeout);
-        self.scratch = bytes;
-        result
+        self.publisher.send(episode, timeout)?;
+        self.delivered();
+        Ok(())
     }
 
     /// Sends raw bytes as one message (also how tests put garbage on the service).
     pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
         self.publisher.send_bytes(bytes, timeout)?;
+        self.delivered();
+        Ok(())
+    }
+
+    /// Counts a message the buffer service has, and wakes it.
+    fn delivered(&mut self) {
         self.sent += 1;
         // A wake-up that finds nobody listening is harmless.
         let _ = self.notifier.notify();
-        Ok(())
     }
 
     /// Waits until the buffer has taken every message sent. A sample lives in the sender's
@@ -300,37 +315,22 @@ impl EpisodeSender<'_> {
 /// Sends a pixel env's episodes' frames to the buffer service, each before its episode.
 pub struct FramesSender<'a> {
     publisher: ReliablePublisher<'a>,
-    scratch: Vec<u8>,
 }
 
 impl FramesSender<'_> {
     pub fn send(&mut self, frames: &EpisodeFrames, timeout: Duration) -> Result<(), IpcError> {
-        let mut bytes = std::mem::take(&mut self.scratch);
-        codec::encode_into(frames, &mut bytes);
-        let result = self.publisher.send_bytes(&bytes, timeout);
-        self.scratch = bytes;
-        result
-    }
-
-    /// Sends raw bytes as one message (how tests put garbage on the service).
-    pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
-        self.publisher.send_bytes(bytes, timeout)
+        self.publisher.send(frames, timeout)
     }
 }
 
 /// Sends an actor's rounds to the learner; never drops one silently.
 pub struct RolloutSender<'a> {
     publisher: ReliablePublisher<'a>,
-    scratch: Vec<u8>,
 }
 
 impl RolloutSender<'_> {
     pub fn send(&mut self, rollout: &Rollout, timeout: Duration) -> Result<(), IpcError> {
-        let mut bytes = std::mem::take(&mut self.scratch);
-        codec::encode_into(rollout, &mut bytes);
-        let result = self.publisher.send_bytes(&bytes, timeout);
-        self.scratch = bytes;
-        result
+        self.publisher.send(rollout, timeout)
     }
 }
 
