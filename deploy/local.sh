@@ -27,4 +27,8 @@ else
 fi
 cargo build --release --quiet -p actor --features "$(IFS=,; echo "${features[*]}")"
 cargo build --release --quiet -p buffer-service -p learner -p supervisor -p tools --bins
+# The bridge (and zenoh with it) only for a run across hosts (deploy/cluster.sh).
+if [[ " $* " == *" --hub "* || " $* " == *" --join "* ]]; then
+    cargo build --release --quiet -p bridge --bins
+fi
 exec target/release/dtsil-run "$@"

@@ -19,6 +19,32 @@ pub struct ExperimentConfig {
     pub ppo: PpoConfig,
     pub sil: SilConfig,
     pub buffer: BufferConfig,
+    pub cluster: ClusterConfig,
+}
+
+/// A run across hosts (`dtsil-run --hub` and `--join`): the credentials every host's bridge
+/// presents (zenoh's user/password authentication). Without them the hub listens on
+/// loopback only.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClusterConfig {
+    pub user: Option<String>,
+    /// A file whose first line is the password: the password stays out of the config,
+    /// which is copied into the run folder.
+    pub password_file: Option<std::path::PathBuf>,
+    /// An actor host whose hub has not answered for this long (its run ended, or the link
+    /// has been cut that long) ends its part of the run.
+    pub hub_timeout_s: f64,
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        Self {
+            user: None,
+            password_file: None,
+            hub_timeout_s: 120.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

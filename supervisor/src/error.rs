@@ -26,6 +26,16 @@ pub enum SupervisorError {
     Demos { why: String },
     #[error("cannot find the folder of this executable, where the member binaries are: {0}")]
     BinDir(std::io::Error),
+    /// This host's actor ids do not fit in the run's actors.
+    #[error(
+        "actors {first} … {} on this host do not fit in the run's actors.count = {total}: set --actors to the run's total across hosts, --first-actor and --host-actors to this host's part",
+        (first + count).saturating_sub(1)
+    )]
+    HostActors {
+        first: usize,
+        count: usize,
+        total: usize,
+    },
     /// A member binary is not next to `dtsil-run`.
     #[error(
         "{} is missing or not executable: build the binaries with `cargo build --release --workspace --bins`",

@@ -39,6 +39,19 @@ pub struct Plan {
     pub bin_dir: PathBuf,
     /// The user's demonstrations, put in the buffer before the learner and actors start.
     pub demos: Option<PathBuf>,
+    /// This host's part in a run across hosts; `None`: the whole run on this host.
+    pub cluster: Option<Cluster>,
+    /// The ids of the actors this host runs (all of `actors.count` on one host).
+    pub actors: std::ops::Range<usize>,
+}
+
+/// A run across hosts, over zenoh: one hub, any number of actor hosts.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Cluster {
+    /// The host with the buffer service and the learner (and maybe actors), listening.
+    Hub { listen: String },
+    /// An actor host: its actors feed the hub's run `hub_run` at `connect`.
+    Join { connect: String, hub_run: RunId },
 }
 
 /// Runs `plan` to its end and writes `summary.json` and the curves into its run folder.
@@ -52,7 +65,7 @@ pub fn supervise(plan: &Plan) -> Result<Summary, SupervisorError> {
     let mut members = Vec::new();
     let mut metrics = MetricsTail::new(&plan.run_dir.join(run_folder::METRICS_FILE));
     let watched = (|| {
-        for role in Role::all(plan.config.actors.count) {
+        for role in Role::all(plan) {
             members.push(Member::start(plan, role)?);
             if role == Role::Buffer
                 && let Some(demos) = &plan.demos
@@ -162,6 +175,11 @@ fn watch(
     let mut display = Display::new();
     let mut progress = Progress::new(plan.config.run.stop_avg_return);
     let started = Instant::now();
+    // An actor host's run ends with its hub's: once the hub has answered and then stays
+    // silent this long.
+    let hub_timeout = matches!(plan.cluster, Some(Cluster::Join { .. }))
+        .then(|| Duration::from_secs_f64(plan.config.cluster.hub_timeout_s));
+    let mut last_answer: Option<Instant> = None;
     loop {
         if !endpoint.sleep_while_running(Duration::from_millis(1000)) {
             return Ok((End::Interrupted, progress));
@@ -173,8 +191,19 @@ fn watch(
         let Ok(BufferResponse::Stats(stats)) =
             client.request(&BufferRequest::Stats, Duration::from_secs(5))
         else {
+            if let (Some(timeout), Some(t)) = (hub_timeout, last_answer)
+                && t.elapsed() >= timeout
+            {
+                display.finish();
+                tracing::warn!(
+                    "the hub has not answered for {:.0} s: this host's part of the run ends",
+                    t.elapsed().as_secs_f64()
+                );
+                return Ok((End::HubGone, progress));
+            }
             continue;
         };
+        last_answer = Some(Instant::now());
         let budget_spent = stats.steps >= plan.config.run.steps;
         progress.observe(stats, started.elapsed().as_secs_f64());
         progress.read_metrics(metrics);

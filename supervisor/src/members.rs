@@ -1,7 +1,7 @@
 //! The member processes of a run: what each is ([`Role`]), the command line it is started
 //! with, and its restart when it dies (a member that keeps dying stops the run).
 
-use crate::{Plan, SupervisorError};
+use crate::{Cluster, Plan, SupervisorError};
 use protocol::run_folder;
 use std::collections::VecDeque;
 use std::fs;
@@ -17,24 +17,37 @@ const CRASH_WINDOW: Duration = Duration::from_secs(60);
 pub(crate) enum Role {
     Buffer,
     Learner,
+    /// This host's services carried to and from the run's other hosts (see [`Cluster`]).
+    Bridge,
     Actor(usize),
 }
 
 impl Role {
-    /// The binaries the members run, each next to `dtsil-run`.
+    /// The binaries the members of a run on one host run, each next to `dtsil-run`.
     pub(crate) const BINARIES: [&str; 3] = ["dtsil-buffer", "dtsil-learner", "dtsil-actor"];
+    /// The binary of [`Role::Bridge`], needed only by a run across hosts.
+    pub(crate) const BRIDGE_BINARY: &str = "dtsil-bridge";
 
-    /// Every member of a run with `actors` actors, in start order.
-    pub(crate) fn all(actors: usize) -> impl Iterator<Item = Role> {
-        [Role::Buffer, Role::Learner]
-            .into_iter()
-            .chain((0..actors).map(Role::Actor))
+    /// Every member of this host's part of the run, in start order: the buffer service
+    /// and the learner unless the host joins a hub, the bridge if the run spans hosts,
+    /// then this host's actors.
+    pub(crate) fn all(plan: &Plan) -> Vec<Role> {
+        let mut roles = Vec::new();
+        if !matches!(plan.cluster, Some(Cluster::Join { .. })) {
+            roles.extend([Role::Buffer, Role::Learner]);
+        }
+        if plan.cluster.is_some() {
+            roles.push(Role::Bridge);
+        }
+        roles.extend(plan.actors.clone().map(Role::Actor));
+        roles
     }
 
     pub(crate) fn name(self) -> String {
         match self {
             Role::Buffer => "buffer".into(),
             Role::Learner => "learner".into(),
+            Role::Bridge => "bridge".into(),
             Role::Actor(i) => format!("actor-{i}"),
         }
     }
@@ -48,6 +61,7 @@ impl Role {
             Role::Buffer => Self::BINARIES[0],
             Role::Learner => Self::BINARIES[1],
             Role::Actor(_) => Self::BINARIES[2],
+            Role::Bridge => Self::BRIDGE_BINARY,
         }
     }
 
@@ -85,6 +99,7 @@ impl Role {
                 }
                 args
             }
+            Role::Bridge => bridge_args(plan),
             Role::Actor(i) => {
                 let mut args = vec!["run".to_owned()];
                 args.extend(common);
@@ -98,6 +113,40 @@ impl Role {
             }
         }
     }
+}
+
+/// `dtsil-bridge hub …` or `dtsil-bridge host …`, with the run's credentials if it has them.
+fn bridge_args(plan: &Plan) -> Vec<String> {
+    let run = ["--run".to_owned(), plan.run.as_str().to_owned()];
+    let mut args = match &plan.cluster {
+        Some(Cluster::Hub { listen }) => {
+            let mut args = vec!["hub".to_owned()];
+            args.extend(run);
+            args.extend(["--listen".to_owned(), listen.clone()]);
+            args.extend([
+                "--run-dir".to_owned(),
+                plan.run_dir.to_string_lossy().into_owned(),
+            ]);
+            args
+        }
+        Some(Cluster::Join { connect, hub_run }) => {
+            let mut args = vec!["host".to_owned()];
+            args.extend(run);
+            args.extend(["--connect".to_owned(), connect.clone()]);
+            args.extend(["--key".to_owned(), hub_run.as_str().to_owned()]);
+            args
+        }
+        None => unreachable!("a bridge runs only in a run across hosts"),
+    };
+    let cluster = &plan.config.cluster;
+    if let (Some(user), Some(file)) = (&cluster.user, &cluster.password_file) {
+        args.extend(["--user".to_owned(), user.clone()]);
+        args.extend([
+            "--password-file".to_owned(),
+            file.to_string_lossy().into_owned(),
+        ]);
+    }
+    args
 }
 
 pub(crate) struct Member {

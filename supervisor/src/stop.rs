@@ -1,5 +1,6 @@
-//! Stopping a run's members in order: the actors, then the learner, then the buffer service
-//! (so that it takes the last episodes), each with SIGINT, the clean stop, and SIGKILL if it
+//! Stopping a run's members in order: the actors, then the learner, then the bridge (it
+//! carries the last episodes and answers of a host's actors), then the buffer service (so
+//! that it takes the last episodes), each with SIGINT, the clean stop, and SIGKILL if it
 //! has not stopped after a grace period.
 
 use crate::members::{Member, Role};
@@ -14,6 +15,7 @@ const GRACE: Duration = Duration::from_secs(30);
 pub(crate) fn stop_all(members: &mut [Member]) {
     stop(members, Role::is_actor);
     stop(members, |r| r == Role::Learner);
+    stop(members, |r| r == Role::Bridge);
     stop(members, |r| r == Role::Buffer);
 }
 
@@ -29,6 +31,7 @@ pub(crate) fn stop_all_and_read(run: &RunId, members: &mut [Member]) -> Option<S
             _ => None,
         }
     });
+    stop(members, |r| r == Role::Bridge);
     stop(members, |r| r == Role::Buffer);
     stats
 }

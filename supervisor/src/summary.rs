@@ -18,6 +18,10 @@ pub enum End {
     Target,
     #[serde(rename = "interrupt")]
     Interrupted,
+    /// An actor host's hub stopped answering for `cluster.hub_timeout_s` (its run ended,
+    /// or the link has been cut that long).
+    #[serde(rename = "hub stopped answering")]
+    HubGone,
 }
 
 /// The run's summary. Fields are in name order, so the file lists its keys sorted.

@@ -17,7 +17,7 @@ pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
     let text = config_text(&plan.config)?;
     check_env(&plan.config)?;
     check_demos(plan.demos.as_deref())?;
-    check_binaries(&plan.bin_dir)?;
+    check_binaries(&plan.bin_dir, plan.cluster.is_some())?;
     check_checkpoint(&plan.run_dir)?;
     Ok(text)
 }
@@ -81,8 +81,10 @@ fn check_demos(demos: Option<&Path>) -> Result<(), SupervisorError> {
     }
 }
 
-fn check_binaries(bin_dir: &Path) -> Result<(), SupervisorError> {
-    for name in Role::BINARIES {
+/// The member binaries, and the bridge's when the run spans hosts.
+fn check_binaries(bin_dir: &Path, with_bridge: bool) -> Result<(), SupervisorError> {
+    let bridge = with_bridge.then_some(Role::BRIDGE_BINARY);
+    for name in Role::BINARIES.into_iter().chain(bridge) {
         let path = bin_dir.join(name);
         let executable = std::fs::metadata(&path)
             .is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0);
@@ -114,13 +116,15 @@ mod tests {
             std::fs::set_permissions(dir.join(name), std::fs::Permissions::from_mode(0o755))
                 .unwrap();
         }
-        check_binaries(&dir).unwrap();
+        check_binaries(&dir, false).unwrap();
+        let error = check_binaries(&dir, true).unwrap_err().to_string();
+        assert!(error.contains("dtsil-bridge"), "{error}");
         std::fs::set_permissions(
             dir.join("dtsil-learner"),
             std::fs::Permissions::from_mode(0o644),
         )
         .unwrap();
-        let error = check_binaries(&dir).unwrap_err().to_string();
+        let error = check_binaries(&dir, false).unwrap_err().to_string();
         assert!(error.contains("dtsil-learner"), "{error}");
         std::fs::remove_file(dir.join("dtsil-actor")).unwrap();
         std::fs::set_permissions(
@@ -128,7 +132,7 @@ mod tests {
             std::fs::Permissions::from_mode(0o755),
         )
         .unwrap();
-        let error = check_binaries(&dir).unwrap_err().to_string();
+        let error = check_binaries(&dir, false).unwrap_err().to_string();
         assert!(error.contains("dtsil-actor"), "{error}");
         assert!(
             error.contains("cargo build --release --workspace --bins"),

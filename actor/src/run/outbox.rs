@@ -3,7 +3,9 @@
 //! again, from the first one not durable, whenever a new buffer service has started (it may
 //! have died with them queued). With a spool file every episode is written there before it
 //! is sent, so a restarted actor sends what its previous run left unconfirmed; a kill -9
-//! loses nothing but the episode it was in the middle of.
+//! loses nothing but the episode it was in the middle of. In async runs an episode sent
+//! but not ingested [`RESEND_AFTER`] later is sent again too: it was lost on the way (an
+//! actor host's bridge killed, its link to the hub cut); the buffer drops a copy it has.
 //!
 //! Spool file: records of [`protocol::framed`], each the postcard of a [`Spooled`]; rewritten
 //! without the confirmed ones now and then.
@@ -16,11 +18,15 @@ use std::collections::{BTreeMap, VecDeque};
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// A spool record longer than this is damage, not an episode.
 const MAX_SPOOLED_LEN: u32 = 256 << 20;
 /// Confirmed records the spool may carry before it is rewritten without them.
 const COMPACT_AFTER: usize = 1024;
+/// How long a sent episode may stay out of the buffer's ledger before it is sent again.
+/// Far above the few milliseconds an episode takes on one host or across a bridge.
+pub const RESEND_AFTER: Duration = Duration::from_secs(30);
 
 /// One finished episode as the buffer will see it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,6 +35,9 @@ pub struct Spooled {
     episode: u64,
     /// The encoded message.
     message: Vec<u8>,
+    /// When it last went to the buffer service.
+    #[serde(skip)]
+    sent_at: Option<Instant>,
 }
 
 struct Spool {
@@ -46,6 +55,9 @@ pub struct Outbox {
     incarnation: Option<u64>,
     capacity: usize,
     spool: Option<Spool>,
+    /// Sent episodes not ingested this long after are sent again (`None`: only to a new
+    /// buffer service; sync runs, whose episodes wait for their round's commit).
+    resend_after: Option<Duration>,
 }
 
 /// The intact records at the start of a spool file's bytes, where they end, and why the
@@ -91,6 +103,7 @@ impl Outbox {
             incarnation: None,
             capacity: capacity.max(1),
             spool: None,
+            resend_after: None,
         };
         let Some(path) = spool else {
             return Ok(outbox);
@@ -124,6 +137,12 @@ impl Outbox {
         Ok(outbox)
     }
 
+    /// Sends again what is still not ingested `after` it was sent (see [`RESEND_AFTER`]).
+    pub fn resending_after(mut self, after: Option<Duration>) -> Self {
+        self.resend_after = after;
+        self
+    }
+
     /// Episodes waiting for the buffer's confirmation.
     pub fn len(&self) -> usize {
         self.pending.len()
@@ -154,6 +173,7 @@ impl Outbox {
             env: episode.header.env,
             episode: episode.header.episode,
             message,
+            sent_at: None,
         };
         if let Some(spool) = &mut self.spool {
             let body = postcard::to_stdvec(&spooled).expect("an outbox record serialises");
@@ -189,6 +209,7 @@ impl Outbox {
         }
         self.pending = kept;
         self.sent = sent;
+        self.resend_lost(ledger);
         let confirmed = before - self.pending.len();
         if let Some(spool) = &mut self.spool {
             spool.confirmed += confirmed;
@@ -199,6 +220,31 @@ impl Outbox {
         Ok(())
     }
 
+    /// Goes back to the first episode sent long enough ago that the ledger should show it
+    /// ingested and does not: everything from there is sent again.
+    fn resend_lost(&mut self, ledger: &ActorLedger) {
+        let Some(after) = self.resend_after else {
+            return;
+        };
+        let ingested = |s: &Spooled| s.episode < ledger.ingested.get(&s.env).copied().unwrap_or(0);
+        let lost = self
+            .pending
+            .iter()
+            .take(self.sent)
+            .position(|s| !ingested(s) && s.sent_at.is_some_and(|t| t.elapsed() >= after));
+        if let Some(first) = lost {
+            let s = &self.pending[first];
+            tracing::warn!(
+                "env {}'s episode {} was sent {:?} ago and is not in the buffer: sending {} episodes again",
+                s.env,
+                s.episode,
+                s.sent_at.map(|t| t.elapsed()).unwrap_or_default(),
+                self.sent - first
+            );
+            self.sent = first;
+        }
+    }
+
     /// The first message not yet sent to the buffer service now running.
     pub fn next_unsent(&self) -> Option<&[u8]> {
         self.pending.get(self.sent).map(|s| s.message.as_slice())
@@ -206,6 +252,9 @@ impl Outbox {
 
     /// The next unsent message went out.
     pub fn mark_sent(&mut self) {
+        if let Some(s) = self.pending.get_mut(self.sent) {
+            s.sent_at = Some(Instant::now());
+        }
         self.sent = (self.sent + 1).min(self.pending.len());
     }
 
@@ -273,6 +322,35 @@ mod tests {
         let _ = fs::remove_dir_all(&dir);
         fs::create_dir_all(&dir).unwrap();
         dir.join("actor-0.outbox")
+    }
+
+    #[test]
+    fn sends_again_what_was_lost_on_the_way_in_async_runs_only() {
+        for resend in [Some(Duration::ZERO), None] {
+            let mut outbox = Outbox::open(None, 8).unwrap().resending_after(resend);
+            for n in 0..3 {
+                outbox.push(&episode(0, n), vec![n as u8]).unwrap();
+            }
+            outbox.confirm(&ledger(1, &[])).unwrap();
+            for _ in 0..3 {
+                outbox.mark_sent();
+            }
+            // Episode 0 arrived and is on disk, 1 arrived, 2 was lost in transit.
+            let mut seen = ledger(1, &[(0, 1)]);
+            seen.ingested.insert(0, 2);
+            outbox.confirm(&seen).unwrap();
+            let expected: &[&[u8]] = if resend.is_some() { &[&[2]] } else { &[] };
+            assert_eq!(unsent(&outbox), expected, "resend after {resend:?}");
+        }
+        // Not yet due: nothing goes again.
+        let mut outbox = Outbox::open(None, 8)
+            .unwrap()
+            .resending_after(Some(RESEND_AFTER));
+        outbox.push(&episode(0, 0), vec![0]).unwrap();
+        outbox.confirm(&ledger(1, &[])).unwrap();
+        outbox.mark_sent();
+        outbox.confirm(&ledger(1, &[])).unwrap();
+        assert!(unsent(&outbox).is_empty());
     }
 
     #[test]

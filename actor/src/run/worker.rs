@@ -10,7 +10,7 @@ use super::error::ActorError;
 use super::follower::FollowRules;
 use super::inputs::{BatchInputs, draw_action};
 use super::link::{BufferLink, DemoReply, Flow};
-use super::outbox::Outbox;
+use super::outbox::{Outbox, RESEND_AFTER};
 use super::slot::{Mode, Slot};
 use super::weights::{staleness_bound, wait_for_weights};
 use envs::{ActionSpace, EnvFiles, make_env_from};
@@ -102,7 +102,8 @@ impl<'a> Actor<'a> {
         outbox: Option<&std::path::Path>,
     ) -> Result<Option<Self>, ActorError> {
         let sync = config.run.sync;
-        let outbox = Outbox::open(outbox, config.actors.outbox_episodes)?;
+        let outbox = Outbox::open(outbox, config.actors.outbox_episodes)?
+            .resending_after((!config.run.sync).then_some(RESEND_AFTER));
         let Some((buffer, next_episodes)) =
             BufferLink::connect(endpoint, id, outbox, sync.then_some(IPC_TIMEOUT))?
         else {

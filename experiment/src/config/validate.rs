@@ -34,6 +34,17 @@ impl ExperimentConfig {
                 protocol::ipc::MAX_ACTORS
             ));
         }
+        if self.cluster.user.is_some() != self.cluster.password_file.is_some() {
+            return Err(
+                "cluster.user and cluster.password_file go together: set both or neither".into(),
+            );
+        }
+        if !(self.cluster.hub_timeout_s.is_finite() && self.cluster.hub_timeout_s > 0.0) {
+            return Err(format!(
+                "cluster.hub_timeout_s = {} is out of range: use a number of seconds above 0",
+                self.cluster.hub_timeout_s
+            ));
+        }
         if self.dtsil.delta_t > self.dtsil.demo_len {
             return Err(format!(
                 "dtsil.delta_t = {} is out of range: it must not exceed dtsil.demo_len = {}",

@@ -321,6 +321,11 @@ impl FramesSender<'_> {
     pub fn send(&mut self, frames: &EpisodeFrames, timeout: Duration) -> Result<(), IpcError> {
         self.publisher.send(frames, timeout)
     }
+
+    /// Sends an encoded message as it came (a bridge relaying another host's).
+    pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
+        self.publisher.send_bytes(bytes, timeout)
+    }
 }
 
 /// Sends an actor's rounds to the learner; never drops one silently.
@@ -331,6 +336,11 @@ pub struct RolloutSender<'a> {
 impl RolloutSender<'_> {
     pub fn send(&mut self, rollout: &Rollout, timeout: Duration) -> Result<(), IpcError> {
         self.publisher.send(rollout, timeout)
+    }
+
+    /// Sends an encoded message as it came (a bridge relaying another host's).
+    pub fn send_bytes(&mut self, bytes: &[u8], timeout: Duration) -> Result<(), IpcError> {
+        self.publisher.send_bytes(bytes, timeout)
     }
 }
 
@@ -371,11 +381,19 @@ impl WeightsPublisher {
     }
 
     pub fn publish(&mut self, weights: &Weights) -> Result<(), IpcError> {
-        codec::encode_into(weights, &mut self.scratch);
+        let mut bytes = std::mem::take(&mut self.scratch);
+        codec::encode_into(weights, &mut bytes);
+        let result = self.publish_bytes(&bytes);
+        self.scratch = bytes;
+        result
+    }
+
+    /// Publishes an encoded weights message as it came (a bridge relaying the hub's).
+    pub fn publish_bytes(&mut self, bytes: &[u8]) -> Result<(), IpcError> {
         self.publisher
-            .loan_slice_uninit(self.scratch.len())
+            .loan_slice_uninit(bytes.len())
             .map_err(iox("loaning a weights sample"))?
-            .write_from_slice(&self.scratch)
+            .write_from_slice(bytes)
             .send()
             .map_err(iox("publishing weights"))?;
         Ok(())
@@ -392,17 +410,29 @@ impl WeightsSubscriber {
     /// restarted learner's versions may be lower than the ones before: the last is newest.)
     pub fn latest(&self) -> Result<Option<Weights>, IpcError> {
         let mut newest: Option<Weights> = None;
+        self.each(|bytes| match codec::decode::<Weights>(bytes) {
+            Ok(w) => newest = Some(w),
+            Err(why) => tracing::warn!("dropped a weights message: {why}"),
+        })?;
+        Ok(newest)
+    }
+
+    /// The last message published since the last call, undecoded (a bridge relays it).
+    pub fn latest_bytes(&self) -> Result<Option<Vec<u8>>, IpcError> {
+        let mut newest = None;
+        self.each(|bytes| newest = Some(bytes.to_vec()))?;
+        Ok(newest)
+    }
+
+    fn each(&self, mut take: impl FnMut(&[u8])) -> Result<(), IpcError> {
         while let Some(sample) = self
             .subscriber
             .receive()
             .map_err(iox("receiving weights"))?
         {
-            match codec::decode::<Weights>(sample.payload()) {
-                Ok(w) => newest = Some(w),
-                Err(why) => tracing::warn!("dropped a weights message: {why}"),
-            }
+            take(sample.payload());
         }
-        Ok(newest)
+        Ok(())
     }
 }
 
@@ -414,10 +444,21 @@ pub struct BufferServer {
 impl BufferServer {
     /// Answers every waiting request with `answer(request bytes)`; returns how many.
     pub fn serve(&self, mut answer: impl FnMut(&[u8]) -> Vec<u8>) -> Result<usize, IpcError> {
+        self.serve_some(|request| Some(answer(request)))
+    }
+
+    /// As [`Self::serve`], but a request `answer` has no answer for (`None`) goes
+    /// unanswered: its client waits as it would for a buffer service that is away.
+    pub fn serve_some(
+        &self,
+        mut answer: impl FnMut(&[u8]) -> Option<Vec<u8>>,
+    ) -> Result<usize, IpcError> {
         let mut count = 0;
         while let Some(request) = self.server.receive().map_err(iox("receiving a request"))? {
-            let reply = answer(request.payload());
             count += 1;
+            let Some(reply) = answer(request.payload()) else {
+                continue;
+            };
             // A client that went away meanwhile is not the server's problem.
             if let Ok(response) = request.loan_slice_uninit(reply.len()) {
                 let _ = response.write_from_slice(&reply).send();

@@ -8,7 +8,7 @@ use experiment::report as cli;
 use protocol::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use supervisor::{Plan, SupervisorError, supervise};
+use supervisor::{Cluster, Plan, SupervisorError, supervise};
 
 #[derive(Parser)]
 #[command(
@@ -55,6 +55,32 @@ struct Cli {
     /// "start"?}, each replayed in the env and put in the buffer before training starts.
     #[arg(long, value_name = "FILE")]
     demos: Option<PathBuf>,
+    /// Be the hub of a run across hosts: run the buffer service and the learner, and take
+    /// actor hosts' traffic at --listen.
+    #[arg(long, requires = "listen", conflicts_with = "join")]
+    hub: bool,
+    /// The hub's zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (loopback only unless
+    /// the config sets cluster.user and cluster.password_file).
+    #[arg(long, value_name = "ENDPOINT", requires = "hub")]
+    listen: Option<String>,
+    /// Be an actor host of the hub at ENDPOINT (e.g. tcp/hub.example:7447): run actors only.
+    #[arg(
+        long,
+        value_name = "ENDPOINT",
+        requires = "hub_run",
+        conflicts_with = "demos"
+    )]
+    join: Option<String>,
+    /// With --join: the hub's run id (its `dtsil-run` prints it at the start).
+    #[arg(long, value_name = "RUN", requires = "join")]
+    hub_run: Option<RunId>,
+    /// Actors on this host, of the run's actors.count [default: all of them, or with
+    /// --join all from --first-actor on].
+    #[arg(long, value_name = "N")]
+    host_actors: Option<usize>,
+    /// The id of this host's first actor: each host of a run takes its own ids [default: 0].
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    first_actor: usize,
 }
 
 fn main() -> ExitCode {
@@ -106,12 +132,34 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
     let bin_dir = exe
         .parent()
         .map_or_else(|| PathBuf::from("."), PathBuf::from);
+    let cluster = match (&cli.listen, &cli.join, &cli.hub_run) {
+        (Some(listen), _, _) => Some(Cluster::Hub {
+            listen: listen.clone(),
+        }),
+        (_, Some(connect), Some(hub_run)) => Some(Cluster::Join {
+            connect: connect.clone(),
+            hub_run: hub_run.clone(),
+        }),
+        _ => None,
+    };
+    let total = config.actors.count;
+    let first = cli.first_actor;
+    let count = cli.host_actors.unwrap_or(total.saturating_sub(first));
+    if first + count > total || (count == 0 && cluster.is_none()) {
+        return Err(SupervisorError::HostActors {
+            first,
+            count,
+            total,
+        });
+    }
     let plan = Plan {
         run,
         run_dir: run_dir.clone(),
         config,
         bin_dir,
         demos: cli.demos.clone(),
+        cluster,
+        actors: first..first + count,
     };
     let summary = supervise(&plan)?;
     eprintln!("{}", summary.to_json());
