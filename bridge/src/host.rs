@@ -20,9 +20,12 @@ use zenoh::{Session, Wait};
 
 /// Messages taken off one local queue per turn, so that no service starves the others.
 const PER_TURN: usize = 64;
-/// How often a host without weights asks the hub for its latest, and how often new local
-/// subscribers are looked for.
+/// How often new local subscribers are looked for.
 const WEIGHTS_LOOK: Duration = Duration::from_millis(500);
+/// After this long without weights from the hub, the bridge asks for the latest: a put
+/// lost on the way (a link cut, a bridge restarted) would otherwise leave the actors
+/// waiting for a version that only a learner they starve could supersede.
+const WEIGHTS_QUIET: Duration = Duration::from_secs(2);
 
 /// What an actor host's bridge has carried, for its log.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
@@ -65,7 +68,8 @@ pub fn run_host(
     let mut weights_out = endpoint.weights_publisher()?;
     let mut taken: HashMap<u128, u64> = HashMap::new();
     let mut counts = HostCounts::default();
-    let mut have_weights = false;
+    let mut published: Option<Vec<u8>> = None;
+    let mut last_weights = Instant::now() - WEIGHTS_QUIET;
     let mut last_look = Instant::now() - WEIGHTS_LOOK;
 
     while endpoint.is_running() {
@@ -93,17 +97,24 @@ pub fn run_host(
             .try_recv()
             .map_err(zenoh_error("receiving weights"))?
         {
-            weights_out.publish_bytes(&sample.payload().to_bytes())?;
-            have_weights = true;
+            let bytes = sample.payload().to_bytes().into_owned();
+            weights_out.publish_bytes(&bytes)?;
+            published = Some(bytes);
+            last_weights = Instant::now();
             counts.weights += 1;
             busy = true;
         }
         if last_look.elapsed() >= WEIGHTS_LOOK {
             last_look = Instant::now();
             weights_out.serve_newcomers()?;
-            if !have_weights && let Some(bytes) = ask(session, &keys.weights, &[]) {
+        }
+        if last_weights.elapsed() >= WEIGHTS_QUIET {
+            last_weights = Instant::now();
+            if let Some(bytes) = ask(session, &keys.weights, &[])
+                && published.as_ref() != Some(&bytes)
+            {
                 weights_out.publish_bytes(&bytes)?;
-                have_weights = true;
+                published = Some(bytes);
                 counts.weights += 1;
             }
         }

@@ -7,7 +7,7 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fs;
 use std::net::TcpListener;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -42,47 +42,134 @@ fn episodes_by_slot(dir: &Path) -> BTreeMap<(u64, u64), Vec<u64>> {
     slots
 }
 
+/// A hub with actor 0 and an actor host with actor 1 of a small Key-Door-Treasure run.
+struct TwoHosts {
+    hub_run: String,
+    host_run: String,
+    hub_dir: PathBuf,
+    host_dir: PathBuf,
+    endpoint: String,
+    hub: Proc,
+    host: Proc,
+}
+
+impl TwoHosts {
+    /// Starts both with the same `settings` (dtsil-run options).
+    fn start(settings: &[&str]) -> Self {
+        let hub_run = unique_run("hub");
+        let host_run = unique_run("host");
+        let hub_dir = scratch_dir(&hub_run).join("run");
+        let host_dir = scratch_dir(&host_run).join("run");
+        let endpoint = free_endpoint();
+        let hub_args = ["--hub", "--listen", &endpoint, "--host-actors", "1"];
+        let hub = start_run(
+            &hub_run,
+            &hub_dir,
+            &[&hub_args[..], settings].concat(),
+            &hub_dir.with_extension("stderr"),
+        );
+        let host_args = [
+            "--join",
+            &endpoint,
+            "--hub-run",
+            &hub_run,
+            "--first-actor",
+            "1",
+            "--host-actors",
+            "1",
+        ];
+        let host = start_run(
+            &host_run,
+            &host_dir,
+            &[&host_args[..], settings].concat(),
+            &host_dir.with_extension("stderr"),
+        );
+        Self {
+            hub_run,
+            host_run,
+            hub_dir,
+            host_dir,
+            endpoint,
+            hub,
+            host,
+        }
+    }
+
+    /// Waits for the hub's run to end and then the actor host's, both cleanly; their
+    /// summaries.
+    fn finish(&mut self) -> (Value, Value) {
+        for (proc, dir, limit) in [
+            (&mut self.hub, &self.hub_dir, 20 * 60),
+            (&mut self.host, &self.host_dir, 60),
+        ] {
+            let status = proc.wait(Duration::from_secs(limit));
+            assert!(
+                status.success(),
+                "{} failed: {}",
+                dir.display(),
+                fs::read_to_string(dir.with_extension("stderr")).unwrap_or_default()
+            );
+        }
+        let read = |dir: &Path| -> Value {
+            serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+        };
+        (read(&self.hub_dir), read(&self.host_dir))
+    }
+
+    /// Every episode each actor says it finished is in the hub's buffer log exactly once,
+    /// in order; nothing of either run is left.
+    fn assert_every_episode_once(&self) {
+        let slots = episodes_by_slot(&self.hub_dir);
+        for (actor, dir) in [(0, &self.hub_dir), (1, &self.host_dir)] {
+            let finished = finished_per_env(&dir.join(format!("actor-{actor}.log")));
+            assert_eq!(finished.len(), 4, "actor {actor}");
+            for (env, &n) in finished.iter().enumerate() {
+                let numbers = slots.get(&(actor, env as u64)).cloned().unwrap_or_default();
+                let expected: Vec<u64> = (0..n).collect();
+                assert_eq!(numbers, expected, "actor {actor}, env {env}");
+            }
+        }
+        assert_eq!(slots.len(), 8, "{:?}", slots.keys().collect::<Vec<_>>());
+        for run in [&self.hub_run, &self.host_run] {
+            assert!(no_process_of(run), "{}", processes_of(run));
+            assert!(leftover_ipc_files(run).is_empty(), "{run}");
+        }
+    }
+}
+
+/// What an actor's last clean stop says it finished, per env.
+fn finished_per_env(log: &Path) -> Vec<u64> {
+    let marker = "episodes finished per env (over all its starts): ";
+    let text = fs::read_to_string(log).unwrap();
+    let last = text
+        .lines()
+        .filter_map(|l| l.split_once(marker).map(|(_, rest)| rest.to_owned()))
+        .next_back()
+        .unwrap_or_else(|| panic!("{} has no clean stop", log.display()));
+    serde_json::from_str(&last).unwrap()
+}
+
+/// The pid of a process whose command line has `pattern`.
+fn pid_of(pattern: &str) -> Option<u32> {
+    let out = std::process::Command::new("pgrep")
+        .args(["-f", "--", pattern])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .and_then(|l| l.trim().parse().ok())
+}
+
+fn episodes(run: &str) -> u64 {
+    probe(run, &["stats"])["episodes"].as_u64().unwrap()
+}
+
 #[test]
 fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
-    let hub_run = unique_run("hub");
-    let host_run = unique_run("host");
-    let hub_dir = scratch_dir(&hub_run).join("run");
-    let host_dir = scratch_dir(&host_run).join("run");
-    let endpoint = free_endpoint();
     // The hub's end reaches the actor host as 3 s without an answer at the latest.
-    let budget = ["--steps", "30000", "--set", "cluster.hub_timeout_s=3"];
-    let hub_log = hub_dir.with_extension("stderr");
-    let host_log = host_dir.with_extension("stderr");
-    let mut hub = start_run(
-        &hub_run,
-        &hub_dir,
-        &[
-            &["--hub", "--listen", &endpoint, "--host-actors", "1"][..],
-            &budget,
-        ]
-        .concat(),
-        &hub_log,
-    );
-    let mut host = start_run(
-        &host_run,
-        &host_dir,
-        &[
-            &[
-                "--join",
-                &endpoint,
-                "--hub-run",
-                &hub_run,
-                "--first-actor",
-                "1",
-                "--host-actors",
-                "1",
-            ][..],
-            &budget,
-        ]
-        .concat(),
-        &host_log,
-    );
-
+    let mut hosts = TwoHosts::start(&["--steps", "30000", "--set", "cluster.hub_timeout_s=3"]);
+    let (hub_run, endpoint) = (hosts.hub_run.clone(), hosts.endpoint.clone());
     // Garbage on the run's zenoh keys, from a peer that is neither bridge: counted as
     // rejected where it lands, and nothing else changes.
     wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
@@ -107,24 +194,7 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
     }
     intruder.close().wait().unwrap();
 
-    let status = hub.wait(Duration::from_secs(20 * 60));
-    assert!(
-        status.success(),
-        "the hub failed: {}",
-        fs::read_to_string(&hub_log).unwrap_or_default()
-    );
-    // The actor host's part ends with the hub's run, by itself.
-    let status = host.wait(Duration::from_secs(60));
-    assert!(
-        status.success(),
-        "the actor host failed: {}",
-        fs::read_to_string(&host_log).unwrap_or_default()
-    );
-
-    let read = |dir: &Path| -> Value {
-        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-    };
-    let summary = read(&hub_dir);
+    let (summary, host_summary) = hosts.finish();
     assert_eq!(summary["ended_by"], "step budget", "{summary}");
     assert!(summary["updates"].as_u64().unwrap() >= 3, "{summary}");
     assert_eq!(
@@ -132,26 +202,14 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
         Some(GARBAGE as u64),
         "{summary}"
     );
-    let host_summary = read(&host_dir);
     assert!(
         ["step budget", "hub stopped answering"]
             .contains(&host_summary["ended_by"].as_str().unwrap()),
         "{host_summary}"
     );
-    // Both hosts' actors fed the buffer, each (actor, env) episode exactly once, in order.
-    let slots = episodes_by_slot(&hub_dir);
-    for actor in 0..2 {
-        for env in 0..4 {
-            let numbers = slots
-                .get(&(actor, env))
-                .unwrap_or_else(|| panic!("no episode of actor {actor}, env {env}"));
-            let expected: Vec<u64> = (0..numbers.len() as u64).collect();
-            assert_eq!(numbers, &expected, "actor {actor}, env {env}");
-        }
-    }
-    assert_eq!(slots.len(), 8, "{:?}", slots.keys().collect::<Vec<_>>());
+    hosts.assert_every_episode_once();
     // The remote actor acted by the learner's newer weights: they crossed the other way.
-    let remote_versions: Vec<u64> = dump(&hub_dir, usize::MAX)
+    let remote_versions: Vec<u64> = dump(&hosts.hub_dir, usize::MAX)
         .iter()
         .filter(|e| e["header"]["actor"] == 1)
         .map(|e| e["header"]["weight_version"].as_u64().unwrap())
@@ -165,11 +223,40 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
         remote_versions.windows(2).all(|w| w[0] <= w[1]),
         "the remote actor went back in versions"
     );
-    // The actor host's bridge carried them; nothing of either run is left.
-    let bridge_log = fs::read_to_string(host_dir.join("bridge.log")).unwrap();
+    let bridge_log = fs::read_to_string(hosts.host_dir.join("bridge.log")).unwrap();
     assert!(bridge_log.contains("host bridge stopped"), "{bridge_log}");
-    for run in [&hub_run, &host_run] {
-        assert!(no_process_of(run), "{}", processes_of(run));
-        assert!(leftover_ipc_files(run).is_empty(), "{run}");
-    }
+}
+
+#[test]
+fn a_killed_bridge_and_a_cut_link_lose_no_episode_and_count_none_twice() {
+    let mut hosts = TwoHosts::start(&["--steps", "90000"]);
+    let (hub_run, host_run) = (hosts.hub_run.clone(), hosts.host_run.clone());
+    wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
+        s["episodes"].as_u64().unwrap_or(0) >= 20
+    });
+
+    // The actor host's bridge killed hard: its supervisor starts another.
+    let host_bridge = format!("dtsil-bridge host --run {host_run}");
+    let first = pid_of(&host_bridge).expect("the actor host runs a bridge");
+    signal(first, "-KILL");
+    let before = episodes(&hub_run);
+    wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
+        s["episodes"].as_u64().unwrap_or(0) >= before + 40
+    });
+    assert!(pid_of(&host_bridge).is_some_and(|p| p != first));
+
+    // The hub's bridge stopped for 30 s: the link is cut, the actors act on.
+    let hub_bridge = pid_of(&format!("dtsil-bridge hub --run {hub_run}")).unwrap();
+    signal(hub_bridge, "-STOP");
+    std::thread::sleep(Duration::from_secs(30));
+    signal(hub_bridge, "-CONT");
+
+    let (summary, host_summary) = hosts.finish();
+    assert_eq!(summary["ended_by"], "step budget", "{summary}");
+    assert!(
+        host_summary["restarts"]["bridge"].as_u64().unwrap() >= 1,
+        "{host_summary}"
+    );
+    assert_eq!(host_summary["restarts"]["actor-1"], 0, "{host_summary}");
+    hosts.assert_every_episode_once();
 }

@@ -38,11 +38,14 @@ fn dependency_tree(package: &str) -> BTreeSet<String> {
         .collect()
 }
 
-/// What no crate below the actor may pull in.
-const FORBIDDEN: [&str; 6] = [
+/// What no crate below the actor may pull in (nor zenoh: a process never knows whether a
+/// peer is local or behind a bridge).
+const FORBIDDEN: [&str; 8] = [
     "actor",
     "supervisor",
     "tools",
+    "bridge",
+    "zenoh",
     "ale-sys",
     "mujoco-rs",
     "mujoco-rs-sys",
