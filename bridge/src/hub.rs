@@ -61,42 +61,21 @@ pub fn run_hub(
 
     while endpoint.is_running() {
         let mut busy = false;
-        let relayed = |result: Result<(), IpcError>, dropped: &mut u64| match result {
-            Ok(()) => Ok(()),
-            Err(IpcError::Terminated) => Err(IpcError::Terminated),
-            Err(e) => {
-                *dropped += 1;
-                tracing::warn!("a relayed message was dropped: {e}");
-                Ok(())
-            }
-        };
-        while let Some(sample) = try_recv(&episodes)? {
-            let bytes = sample.payload().to_bytes();
-            relayed(
-                episode_sender.send_bytes(&bytes, RELAY_TIMEOUT),
-                &mut counts.dropped,
-            )?;
-            counts.episodes += 1;
-            busy = true;
-        }
-        while let Some(sample) = try_recv(&frames)? {
-            let bytes = sample.payload().to_bytes();
-            relayed(
-                frames_sender.send_bytes(&bytes, RELAY_TIMEOUT),
-                &mut counts.dropped,
-            )?;
-            counts.frames += 1;
-            busy = true;
-        }
-        while let Some(sample) = try_recv(&rollouts)? {
-            let bytes = sample.payload().to_bytes();
-            relayed(
-                rollout_sender.send_bytes(&bytes, RELAY_TIMEOUT),
-                &mut counts.dropped,
-            )?;
-            counts.rollouts += 1;
-            busy = true;
-        }
+        busy |= relay(
+            &episodes,
+            &mut counts.episodes,
+            &mut counts.dropped,
+            |bytes| episode_sender.send_bytes(bytes, RELAY_TIMEOUT),
+        )?;
+        busy |= relay(&frames, &mut counts.frames, &mut counts.dropped, |bytes| {
+            frames_sender.send_bytes(bytes, RELAY_TIMEOUT)
+        })?;
+        busy |= relay(
+            &rollouts,
+            &mut counts.rollouts,
+            &mut counts.dropped,
+            |bytes| rollout_sender.send_bytes(bytes, RELAY_TIMEOUT),
+        )?;
         while let Some(query) = requests
             .try_recv()
             .map_err(zenoh_error("receiving a query"))?
@@ -136,6 +115,31 @@ pub fn run_hub(
         }
     }
     Ok(counts)
+}
+
+/// Sends each sample waiting on `subscriber` on to this host's process with `send`; true if
+/// there was one. A message the process does not take in time is dropped and counted (its
+/// actor's outbox sends it again).
+fn relay(
+    subscriber: &Subscriber<FifoChannelHandler<Sample>>,
+    relayed: &mut u64,
+    dropped: &mut u64,
+    mut send: impl FnMut(&[u8]) -> Result<(), IpcError>,
+) -> Result<bool, BridgeError> {
+    let mut any = false;
+    while let Some(sample) = try_recv(subscriber)? {
+        match send(&sample.payload().to_bytes()) {
+            Ok(()) => {}
+            Err(IpcError::Terminated) => return Err(IpcError::Terminated.into()),
+            Err(e) => {
+                *dropped += 1;
+                tracing::warn!("a relayed message was dropped: {e}");
+            }
+        }
+        *relayed += 1;
+        any = true;
+    }
+    Ok(any)
 }
 
 fn try_recv(

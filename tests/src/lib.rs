@@ -124,6 +124,18 @@ impl Drop for Proc {
     }
 }
 
+/// The pid of the first process whose command line matches `pattern` (pgrep -f).
+pub fn pid_matching(pattern: &str) -> Option<u32> {
+    let out = Command::new("pgrep")
+        .args(["-f", "--", pattern])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .and_then(|l| l.trim().parse().ok())
+}
+
 pub fn signal(pid: u32, sig: &str) {
     let status = Command::new("kill")
         .args([sig, &pid.to_string()])

@@ -8,7 +8,6 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 const KILLS: usize = 20;
@@ -26,14 +25,7 @@ fn pid_of(run: &str, role: &str) -> Option<u32> {
             format!("dtsil-actor run --run {run} .*--actor-id {id} ")
         }
     };
-    let out = Command::new("pgrep")
-        .args(["-f", &pattern])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .next()
-        .and_then(|l| l.trim().parse().ok())
+    pid_matching(&pattern)
 }
 
 /// Updates the learner's metrics show so far (0 before the first).

@@ -149,18 +149,6 @@ fn finished_per_env(log: &Path) -> Vec<u64> {
     serde_json::from_str(&last).unwrap()
 }
 
-/// The pid of a process whose command line has `pattern`.
-fn pid_of(pattern: &str) -> Option<u32> {
-    let out = std::process::Command::new("pgrep")
-        .args(["-f", "--", pattern])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .next()
-        .and_then(|l| l.trim().parse().ok())
-}
-
 fn episodes(run: &str) -> u64 {
     probe(run, &["stats"])["episodes"].as_u64().unwrap()
 }
@@ -237,16 +225,16 @@ fn a_killed_bridge_and_a_cut_link_lose_no_episode_and_count_none_twice() {
 
     // The actor host's bridge killed hard: its supervisor starts another.
     let host_bridge = format!("dtsil-bridge host --run {host_run}");
-    let first = pid_of(&host_bridge).expect("the actor host runs a bridge");
+    let first = pid_matching(&host_bridge).expect("the actor host runs a bridge");
     signal(first, "-KILL");
     let before = episodes(&hub_run);
     wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
         s["episodes"].as_u64().unwrap_or(0) >= before + 40
     });
-    assert!(pid_of(&host_bridge).is_some_and(|p| p != first));
+    assert!(pid_matching(&host_bridge).is_some_and(|p| p != first));
 
     // The hub's bridge stopped for 30 s: the link is cut, the actors act on.
-    let hub_bridge = pid_of(&format!("dtsil-bridge hub --run {hub_run}")).unwrap();
+    let hub_bridge = pid_matching(&format!("dtsil-bridge hub --run {hub_run}")).unwrap();
     signal(hub_bridge, "-STOP");
     std::thread::sleep(Duration::from_secs(30));
     signal(hub_bridge, "-CONT");
