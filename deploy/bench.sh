@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy|e2e|actors|all]
+# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy|e2e|cluster|actors|all]
 #   buffer: in-process Alg. 2 / Alg. 3 (criterion), then the live service over iceoryx2 with
-#           2 publisher processes of 1000-step episodes and demo round trips (BENCH_EPISODES
-#           per publisher, default 500).
+#           2 publisher processes of 1000-step episodes, demo round trips and weights
+#           publish-to-load (BENCH_EPISODES per publisher, default 500), on shared memory and
+#           then across a pair of bridges on loopback.
 #   envs:   raw environment steps/s of each domain (criterion).
 #   policy: the training step at the configs' shapes on 1 and 2 gradient shards, and the
 #           forward pass (criterion); with JAX_ANCHOR=path/to/jax_step.py (a JAX version of
@@ -14,6 +15,8 @@
 #           and trained on, the CPU each process used, policy lag, update time. E2E_BIN=DIR
 #           runs the binaries in DIR instead of building target/release (a reference build,
 #           e.g. of an earlier commit, timed the same way on the same machine).
+#   cluster: e2e, then the same run with half of its actors behind a pair of bridges (a
+#           second iceoryx2 prefix, zenoh over TCP on 127.0.0.1): env steps/s, policy lag.
 #   actors: e2e with --actors-per-core 0.5, 1, 2 and 4, on Key-Door-Treasure and Toy
 #           Montezuma, as one table.
 set -euo pipefail
@@ -22,8 +25,9 @@ what="${1:-all}"
 
 bench_buffer() {
     cargo bench -p buffer-service --bench buffer
-    # The live-service bench starts the release binaries as processes.
-    cargo build --release -p buffer-service --bins
+    # The live-service bench starts the release binaries as processes (the bridge for its
+    # second half, across hosts on loopback).
+    cargo build --release -p buffer-service -p bridge --bins
     cargo bench -p integration-tests --bench buffer_ipc
 }
 
@@ -50,19 +54,62 @@ bench_policy() {
     fi
 }
 
-bench_e2e() {
-    local bin="${E2E_BIN:-target/release}" out run supervisor
+e2e_bin() {
+    E2E_BIN_DIR="${E2E_BIN:-target/release}"
     [[ -n "${E2E_BIN:-}" ]] || cargo build --release --quiet --workspace --bins
-    [[ -x "$bin/dtsil-run" ]] || { echo "error: no dtsil-run in E2E_BIN=$bin" >&2; return 1; }
+    [[ -x "$E2E_BIN_DIR/dtsil-run" ]] || { echo "error: no dtsil-run in E2E_BIN=$E2E_BIN_DIR" >&2; return 1; }
+}
+
+# dtsil-run's options of a fixed-budget run without the early stop.
+e2e_options() {
+    E2E_OPTIONS=(--config "${E2E_CONFIG:-configs/key_door_treasure.toml}"
+        --steps "${E2E_STEPS:-200000}" --set run.stop_avg_return=1e9)
+}
+
+bench_e2e() {
+    local out run supervisor
+    e2e_bin
+    e2e_options
     out="$(mktemp -d)"
     run="e2e-$$"
-    "$bin/dtsil-run" --config "${E2E_CONFIG:-configs/key_door_treasure.toml}" --run "$run" \
-        --run-dir "$out/run" --steps "${E2E_STEPS:-200000}" --set run.stop_avg_return=1e9 "$@" \
+    "$E2E_BIN_DIR/dtsil-run" "${E2E_OPTIONS[@]}" --run "$run" --run-dir "$out/run" "$@" \
         >"$out/dtsil-run.out" 2>"$out/dtsil-run.err" &
     supervisor=$!
     python3 deploy/run_cpu.py "$run" "$supervisor" "$out/cpu.json"
     wait "$supervisor" || { echo "error: the run failed (see $out/dtsil-run.err)" >&2; return 1; }
-    python3 - "$out" "${E2E_RESULTS:-}" "$*" <<'EOF'
+    e2e_report "$out" "$*"
+}
+
+# The same run with half of its actors (actors.count, default 2) on a second "host": its own
+# iceoryx2 prefix and a bridge, zenoh over TCP on 127.0.0.1. CPU is the hub's processes'.
+bench_cluster() {
+    local out hub host port actors
+    e2e_bin
+    e2e_options
+    echo "all actors on this host:"
+    bench_e2e "$@"
+    out="$(mktemp -d)"
+    port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+    actors="${E2E_ACTORS:-2}"
+    "$E2E_BIN_DIR/dtsil-run" "${E2E_OPTIONS[@]}" --actors "$actors" --hub --listen "tcp/127.0.0.1:$port" \
+        --run "e2e-hub-$$" --run-dir "$out/run" --host-actors $((actors / 2)) --host-name hub "$@" \
+        >"$out/dtsil-run.out" 2>"$out/dtsil-run.err" &
+    hub=$!
+    "$E2E_BIN_DIR/dtsil-run" "${E2E_OPTIONS[@]}" --actors "$actors" --join "tcp/127.0.0.1:$port" \
+        --hub-run "e2e-hub-$$" --run "e2e-host-$$" --run-dir "$out/host" \
+        --first-actor $((actors / 2)) --host-name east --set cluster.hub_timeout_s=5 "$@" \
+        >"$out/host.out" 2>"$out/host.err" &
+    host=$!
+    python3 deploy/run_cpu.py "e2e-hub-$$" "$hub" "$out/cpu.json"
+    wait "$hub" || { echo "error: the hub's run failed (see $out/dtsil-run.err)" >&2; return 1; }
+    wait "$host" || { echo "error: the actor host's run failed (see $out/host.err)" >&2; return 1; }
+    echo "half of the actors behind the bridge:"
+    e2e_report "$out" "$*"
+}
+
+# Figures of the run in OUT/run (its summary, metrics and OUT/cpu.json); ARGS label them.
+e2e_report() {
+    python3 - "$1" "${E2E_RESULTS:-}" "$2" <<'EOF'
 import json, statistics, sys
 out, results, args = sys.argv[1:4]
 summary = json.load(open(f"{out}/run/summary.json"))
@@ -80,6 +127,8 @@ print(f"{summary['env']}: {steps} env steps in {wall:.1f} s: {steps / wall:.0f} 
 print("CPU per process, % of one core over the run: " + ", ".join(
     f"{name} {100 * s / wall:.0f}" for name, s in sorted(cpu.items())))
 print(f"policy lag: mean {lag:.2f} updates; update: median {update:.3f} s")
+for h in summary.get("hosts") or []:
+    print(f"host {h['host']}: actors {h['actors']}, {h['env_steps']} env steps")
 print(f"run folder: {out}/run")
 if results:
     with open(results, "a") as f:
@@ -118,7 +167,8 @@ case "$what" in
     envs) bench_envs ;;
     policy) bench_policy ;;
     e2e) shift; bench_e2e "$@" ;;
+    cluster) shift; bench_cluster "$@" ;;
     actors) bench_actors ;;
     all) bench_buffer; bench_envs; bench_policy; bench_e2e; bench_actors ;;
-    *) echo "usage: deploy/bench.sh [buffer|envs|policy|e2e|actors|all]" >&2; exit 2 ;;
+    *) echo "usage: deploy/bench.sh [buffer|envs|policy|e2e|cluster|actors|all]" >&2; exit 2 ;;
 esac

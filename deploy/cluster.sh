@@ -10,11 +10,12 @@
 #   port = 7447                          # optional
 #   [hub]
 #   address = "hub.example"              # how the actor hosts reach the hub
+#   name = "hub"                         # optional: its name in the per-host figures
 #   actors = 1
 #   ssh = "me@hub.example"               # optional: for --start
 #   dir = "/home/me/dtsil-rs"            # optional: the checkout there [default: this one]
 #   [[hosts]]
-#   name = "a"
+#   name = "a"                           # its run id's suffix and per-host figures' name
 #   actors = 2
 #   ssh = "me@a.example"                 # (and dir) as for the hub
 #
@@ -63,11 +64,12 @@ for h, n in zip(hosts, counts[1:]):
     name = h.get("name", f"host{len(lines)}")
     args = ["--join", f"tcp/{hub['address']}:{port}", "--hub-run", spec["run"],
             "--run", f"{spec['run']}-{name}", "--run-dir", f"runs/{spec['run']}-{name}",
-            "--first-actor", str(first), "--host-actors", str(n)] + common
+            "--first-actor", str(first), "--host-actors", str(n), "--host-name", name] + common
     lines.append((h.get("ssh", "-"), h.get("dir", here), args))
     first += n
 hub_args = ["--hub", "--listen", f"tcp/0.0.0.0:{port}", "--run", spec["run"],
-            "--run-dir", f"runs/{spec['run']}", "--host-actors", str(counts[0])] + common
+            "--run-dir", f"runs/{spec['run']}", "--host-actors", str(counts[0]),
+            "--host-name", hub.get("name", "hub")] + common
 lines.append((hub.get("ssh", "-"), hub.get("dir", here), hub_args))
 for ssh, d, args in lines:
     print(ssh, shlex.quote(d), " ".join(shlex.quote(a) for a in args))

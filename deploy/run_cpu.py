@@ -11,7 +11,12 @@ import os
 import sys
 import time
 
-ROLES = {"dtsil-buffer": "buffer", "dtsil-learner": "learner", "dtsil-run": "supervisor"}
+ROLES = {
+    "dtsil-buffer": "buffer",
+    "dtsil-learner": "learner",
+    "dtsil-run": "supervisor",
+    "dtsil-bridge": "bridge",
+}
 
 
 def role(args):

@@ -13,6 +13,8 @@ simulators=(-p envs -p actor --features actor/mujoco,actor/atari)
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
 cargo clippy "${simulators[@]}" --all-targets -- -D warnings
-cargo build --workspace --bins
+# The binaries with the tests' feature set (dev-dependencies unify features): `cargo test`
+# then builds nothing again, where a plain `--bins` build would be rebuilt for the tests.
+cargo build --workspace --bins --tests
 cargo test --workspace
 cargo test "${simulators[@]}"

@@ -2,6 +2,7 @@
 //! Used both by the live service and by the offline `ingest` command, so both say the same.
 
 use crate::buffer::TrajectoryBuffer;
+use crate::hosts::HostTally;
 use crate::ledger::Ledger;
 use crate::sampling;
 use experiment::config::BufferConfig;
@@ -12,6 +13,7 @@ use protocol::{
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::time::Instant;
 
 /// The most windows one SL request may ask for.
 pub const MAX_SL_BATCH: u32 = 4096;
@@ -40,6 +42,8 @@ pub struct BufferCore {
     held: Vec<(Episode, Vec<u8>)>,
     /// Frames come before their episode (`dtsil/frames`) and wait here for it.
     pending_frames: VecDeque<(FramesKey, PackedFrames)>,
+    /// Each actor's host and the env steps it brought (kept up to date by the service).
+    pub hosts: HostTally,
 }
 
 impl BufferCore {
@@ -54,6 +58,7 @@ impl BufferCore {
             received: HashMap::new(),
             held: Vec::new(),
             pending_frames: VecDeque::new(),
+            hosts: HostTally::default(),
         }
     }
 
@@ -178,6 +183,7 @@ impl BufferCore {
                 .iter()
                 .map(|(r, n)| (r.name().to_owned(), *n))
                 .collect(),
+            hosts: self.hosts.figures(Instant::now()),
         }
     }
 
@@ -222,7 +228,7 @@ impl BufferCore {
             BufferRequest::Received { sender } => {
                 BufferResponse::Received(self.received.get(sender).copied().unwrap_or(0))
             }
-            BufferRequest::Ledger { actor } => {
+            BufferRequest::Ledger { actor, .. } => {
                 BufferResponse::Ledger(self.ledger.of_actor(*actor, self.incarnation))
             }
             // Committing changes the buffer and its log: the service does it.
@@ -233,10 +239,15 @@ impl BufferCore {
     }
 
     /// Answers request bytes with response bytes; undecodable requests get an error answer
-    /// (and are counted), never a crash.
+    /// (and are counted), never a crash. A ledger request names its actor's host.
     pub fn answer_bytes(&mut self, bytes: &[u8]) -> Vec<u8> {
         let response = match codec::decode::<BufferRequest>(bytes) {
-            Ok(request) => self.answer(&request),
+            Ok(request) => {
+                if let BufferRequest::Ledger { actor, host } = &request {
+                    self.hosts.name(*actor, host);
+                }
+                self.answer(&request)
+            }
             Err(why) => {
                 self.reject(why);
                 BufferResponse::Error(format!("request rejected: {why}"))

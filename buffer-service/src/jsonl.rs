@@ -69,7 +69,8 @@ fn fix_for(why: Rejection) -> String {
         Rejection::Undecodable
         | Rejection::WrongVersion
         | Rejection::Duplicate
-        | Rejection::BadFrames => "write the line as `dtsil-buffer dump` does".into(),
+        | Rejection::BadFrames
+        | Rejection::OutOfOrder => "write the line as `dtsil-buffer dump` does".into(),
     }
 }
 

@@ -1,12 +1,19 @@
 //! Which episodes of each actor the buffer holds: no finished episode lost, none counted
 //! twice. Each (actor, env) numbers its episodes 0, 1, 2, …; the buffer takes them in that
-//! order, drops one it already has (an actor's resend after a restart) and tells actors how
-//! far their episodes are ingested and how far durable, so an actor can forget what is on
-//! disk and resend the rest.
+//! order, drops one it already has (an actor's resend after a restart), turns away one that
+//! comes before an earlier one (lost on the way: the actor's outbox sends both again, in
+//! order) and tells actors how far their episodes are ingested and how far durable, so an
+//! actor can forget what is on disk and resend the rest.
 
-use protocol::{ActorLedger, EpisodeHeader};
+use protocol::{ActorLedger, EpisodeHeader, Rejection};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// How long an (actor, env) may keep sending episodes past a missing one before the buffer
+/// gives the missing ones up and takes the later ones: long past the outbox's resend (30 s),
+/// so only episodes no actor holds any more (an outbox lost with its host) are given up.
+pub const GAP_GIVE_UP: Duration = Duration::from_secs(300);
 
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Ledger {
@@ -16,9 +23,47 @@ pub struct Ledger {
     /// covers is durable).
     #[serde(skip)]
     durable: BTreeMap<(u32, u32), u64>,
+    /// (actor, env) → the next episode expected and since when later ones have come
+    /// instead.
+    #[serde(skip)]
+    waiting: BTreeMap<(u32, u32), (u64, Instant)>,
 }
 
 impl Ledger {
+    /// Whether an episode with this header is taken at `now`: not one the buffer has, and
+    /// the next one of its (actor, env) — or, once its predecessors have been missing for
+    /// [`GAP_GIVE_UP`], any later one (the gap is logged and skipped).
+    pub fn admit(&mut self, header: &EpisodeHeader, now: Instant) -> Result<(), Rejection> {
+        if self.has(header) {
+            return Err(Rejection::Duplicate);
+        }
+        let slot = (header.actor, header.env);
+        let next = self.ingested.get(&slot).copied().unwrap_or(0);
+        if header.episode == next {
+            self.waiting.remove(&slot);
+            return Ok(());
+        }
+        let since = match self.waiting.get(&slot) {
+            Some(&(expected, since)) if expected == next => since,
+            _ => {
+                self.waiting.insert(slot, (next, now));
+                now
+            }
+        };
+        if now.duration_since(since) < GAP_GIVE_UP {
+            return Err(Rejection::OutOfOrder);
+        }
+        tracing::warn!(
+            "actor {}'s env {}: episodes {next}…{} missing for {} s, given up",
+            header.actor,
+            header.env,
+            header.episode - 1,
+            GAP_GIVE_UP.as_secs()
+        );
+        self.waiting.remove(&slot);
+        Ok(())
+    }
+
     /// True if an episode with this header is already in the buffer.
     pub fn has(&self, header: &EpisodeHeader) -> bool {
         self.ingested
@@ -64,6 +109,44 @@ mod tests {
             episode,
             ..EpisodeHeader::default()
         }
+    }
+
+    #[test]
+    fn episodes_are_taken_in_order_and_a_gap_only_after_the_give_up() {
+        let t0 = Instant::now();
+        let mut ledger = Ledger::default();
+        let admit = |l: &mut Ledger, episode, secs| {
+            let h = header(1, 0, episode);
+            let verdict = l.admit(&h, t0 + Duration::from_secs(secs));
+            if verdict.is_ok() {
+                l.note(&h);
+            }
+            verdict
+        };
+        assert_eq!(admit(&mut ledger, 0, 0), Ok(()));
+        assert_eq!(admit(&mut ledger, 0, 0), Err(Rejection::Duplicate));
+        // Episode 1 lost on the way: 2 and 3 wait for it, then all come in order.
+        assert_eq!(admit(&mut ledger, 2, 1), Err(Rejection::OutOfOrder));
+        assert_eq!(admit(&mut ledger, 3, 2), Err(Rejection::OutOfOrder));
+        assert_eq!(admit(&mut ledger, 1, 31), Ok(()));
+        assert_eq!(admit(&mut ledger, 2, 32), Ok(()));
+        assert_eq!(admit(&mut ledger, 3, 33), Ok(()));
+        // Episodes 4 and 5 never come: 6 is turned away until they have been missing for
+        // GAP_GIVE_UP, counted from the first that came instead of them.
+        let give_up = GAP_GIVE_UP.as_secs();
+        assert_eq!(admit(&mut ledger, 6, 100), Err(Rejection::OutOfOrder));
+        assert_eq!(
+            admit(&mut ledger, 6, 99 + give_up),
+            Err(Rejection::OutOfOrder)
+        );
+        assert_eq!(admit(&mut ledger, 6, 100 + give_up), Ok(()));
+        assert_eq!(admit(&mut ledger, 7, 101 + give_up), Ok(()));
+        assert_eq!(
+            admit(&mut ledger, 5, 102 + give_up),
+            Err(Rejection::Duplicate)
+        );
+        // Another env's episodes wait on nothing of this one's.
+        assert_eq!(ledger.admit(&header(1, 1, 0), t0), Ok(()));
     }
 
     #[test]

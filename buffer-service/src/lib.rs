@@ -3,6 +3,7 @@
 
 pub mod buffer;
 pub mod core;
+pub mod hosts;
 pub mod jsonl;
 pub mod ledger;
 pub mod persist;

@@ -52,6 +52,17 @@ pub fn stats_text(s: &Stats) -> String {
     for (k, v) in rows {
         let _ = writeln!(out, "{k:<28} {v}");
     }
+    for h in &s.hosts {
+        let _ = writeln!(
+            out,
+            "{:<28} {} actors {:?}, {} env steps, {:.0} steps/s",
+            format!("host {}", h.host),
+            h.actors.len(),
+            h.actors,
+            h.env_steps,
+            h.steps_per_s
+        );
+    }
     out
 }
 

@@ -149,8 +149,8 @@ pub fn serve(run: &RunId, config: BufferConfig, data_dir: &Path) -> Result<(), S
 }
 
 /// Takes one message off the episode service: rejected (and counted) unless it decodes,
-/// has this protocol's version, passes the checks and is not in the buffer already; logged
-/// before it changes the buffer.
+/// has this protocol's version, passes the checks, is not in the buffer already and is the
+/// next of its (actor, env); logged before it changes the buffer.
 fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), PersistError> {
     let episode = match codec::decode::<Episode>(bytes) {
         Ok(ep) => ep,
@@ -159,12 +159,15 @@ fn accept(core: &mut BufferCore, store: &mut Store, bytes: &[u8]) -> Result<(), 
             return Ok(());
         }
     };
-    let checked = core.check(&episode).and_then(|()| {
-        if core.ledger.has(&episode.header) {
-            return Err(protocol::Rejection::Duplicate);
-        }
-        Ok(())
-    });
+    // A sync round's episodes are held and then taken in order at its commit, so only the
+    // ones already in the buffer are turned away here.
+    let checked = core
+        .check(&episode)
+        .and_then(|()| match episode.header.round {
+            None => core.ledger.admit(&episode.header, Instant::now()),
+            Some(_) if core.ledger.has(&episode.header) => Err(protocol::Rejection::Duplicate),
+            Some(_) => Ok(()),
+        });
     if let Err(why) = checked {
         core.discard_frames(&episode.header);
         core.reject(why);
@@ -188,6 +191,9 @@ fn ingest(
     let frames = core.frames_for(episode);
     core.buffer.update_with_frames(episode, frames);
     core.ledger.note(&episode.header);
+    let steps = episode.steps.len() as u64;
+    core.hosts
+        .count(episode.header.actor, steps, Instant::now());
     core.unsynced = store.unsynced();
     Ok(())
 }

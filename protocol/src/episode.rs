@@ -135,10 +135,13 @@ pub enum Rejection {
     /// Frames that do not fit their episode (`dtsil/frames`); the episode is kept without
     /// them.
     BadFrames,
+    /// An episode past the next one its (actor, env) owes: an earlier one was lost on the
+    /// way, and the actor's outbox sends both again, in order.
+    OutOfOrder,
 }
 
 impl Rejection {
-    pub const ALL: [Rejection; 8] = [
+    pub const ALL: [Rejection; 9] = [
         Rejection::Undecodable,
         Rejection::WrongVersion,
         Rejection::WrongEmbeddingDim,
@@ -147,6 +150,7 @@ impl Rejection {
         Rejection::MixedActions,
         Rejection::Duplicate,
         Rejection::BadFrames,
+        Rejection::OutOfOrder,
     ];
 
     pub fn name(self) -> &'static str {
@@ -159,6 +163,7 @@ impl Rejection {
             Rejection::MixedActions => "mixed_actions",
             Rejection::Duplicate => "duplicate",
             Rejection::BadFrames => "bad_frames",
+            Rejection::OutOfOrder => "out_of_order",
         }
     }
 }

@@ -25,7 +25,8 @@ pub use episode::{
 pub use frames::{EpisodeFrames, FramePacker, FrameSequence, PackedFrames};
 pub use ipc::{Endpoint, IpcError};
 pub use messages::{
-    ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo, SlWindow, Stats,
+    ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo,
+    HOST_RATE_WINDOW_S, HostFigures, MAX_HOST_NAME, SlWindow, Stats,
 };
 pub use rollout::{Rollout, RolloutSegment, Weights};
 pub use run::RunId;

@@ -35,8 +35,9 @@ pub enum BufferRequest {
     /// episode) order. Sent by the learner once it has every actor's segments of `round`.
     Commit { round: u64 },
     /// Where actor `actor`'s episodes stand: how far each of its envs is ingested and how
-    /// far it is on disk. An actor forgets an episode once it is durable.
-    Ledger { actor: u32 },
+    /// far it is on disk. An actor forgets an episode once it is durable. Sent once a round,
+    /// it also names the host the actor runs on, for the per-host figures of [`Stats`].
+    Ledger { actor: u32, host: String },
 }
 
 /// The answer to a [`BufferRequest`], same variant order.
@@ -169,4 +170,27 @@ pub struct Stats {
     pub embedding_dim: Option<u32>,
     /// Messages dropped, by reason.
     pub rejected: BTreeMap<String, u64>,
+    /// Per host its actors have named, since this start of the service, by host name.
+    pub hosts: Vec<HostFigures>,
 }
+
+/// What one host's actors brought in since this start of the buffer service.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct HostFigures {
+    pub host: String,
+    /// The actors that checked in from this host.
+    pub actors: Vec<u32>,
+    /// Env steps of their ingested episodes.
+    pub env_steps: u64,
+    /// Env steps per second of the episodes ingested in the last
+    /// [`HOST_RATE_WINDOW_S`] seconds (or since the host's first episode, if later): 0 for
+    /// a host cut off that long.
+    pub steps_per_s: f64,
+}
+
+/// The longest host name, in bytes.
+pub const MAX_HOST_NAME: usize = 64;
+
+/// The window of [`HostFigures::steps_per_s`], seconds: long enough to span several rounds
+/// of every actor, short enough that a host cut off shows as one within the minute.
+pub const HOST_RATE_WINDOW_S: f64 = 30.0;

@@ -36,6 +36,16 @@ impl FromStr for RunId {
     }
 }
 
+/// This machine's host name (the kernel's), the default name an actor gives its host in the
+/// per-host figures; "localhost" where the kernel does not say.
+pub fn this_host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|name| name.trim().to_owned())
+        .filter(|name| !name.is_empty())
+        .unwrap_or_else(|| "localhost".to_owned())
+}
+
 impl fmt::Display for RunId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.0)

@@ -43,6 +43,8 @@ pub struct Plan {
     pub cluster: Option<Cluster>,
     /// The ids of the actors this host runs (all of `actors.count` on one host).
     pub actors: std::ops::Range<usize>,
+    /// This host's name in the buffer's per-host figures.
+    pub host_name: String,
 }
 
 /// A run across hosts, over zenoh: one hub, any number of actor hosts.

@@ -108,6 +108,8 @@ impl Role {
                     i.to_string(),
                     "--outbox".to_owned(),
                     path(dir.join(format!("actor-{i}.outbox"))),
+                    "--host".to_owned(),
+                    plan.host_name.clone(),
                 ]);
                 args
             }

@@ -1,8 +1,8 @@
 //! What the supervisor sees while a run goes on — the buffer's statistics it polls and the
 //! learner's metrics it tails — and the one-line progress display made of them.
 
-use protocol::Stats;
 use protocol::metrics::{Metrics, MetricsTail};
+use protocol::{HostFigures, Stats};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
@@ -123,11 +123,31 @@ impl Progress {
         if imitates {
             line.push_str(&format!(" | imitate p {:.2}", s.imitation_probability));
         }
+        if s.hosts.len() > 1 {
+            line.push_str(&format!(" | {}", hosts_text(&s.hosts)));
+        }
         if self.restarts > 0 {
             line.push_str(&format!(" | restarts {}", self.restarts));
         }
         line
     }
+}
+
+/// Each host of a run across hosts, as the progress line shows it: `hub 2 actors 850/s`.
+fn hosts_text(hosts: &[HostFigures]) -> String {
+    hosts
+        .iter()
+        .map(|h| {
+            format!(
+                "{} {} actor{} {:.0}/s",
+                h.host,
+                h.actors.len(),
+                if h.actors.len() == 1 { "" } else { "s" },
+                h.steps_per_s
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The progress line on stderr: redrawn in place on a terminal, a plain line now and then
@@ -220,5 +240,29 @@ mod tests {
         without.read_metrics(&mut MetricsTail::new(&path));
         assert_eq!(without.target, None);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_line_names_each_host_only_when_there_are_several() {
+        let host = |name: &str, actors: Vec<u32>, rate| HostFigures {
+            host: name.into(),
+            actors,
+            env_steps: 1_000,
+            steps_per_s: rate,
+        };
+        let mut p = Progress::default();
+        let mut stats = Stats {
+            hosts: vec![host("hub", vec![0, 1], 850.4)],
+            ..Stats::default()
+        };
+        p.observe(stats.clone(), 1.0);
+        assert!(!p.line(true).contains("hub"), "{}", p.line(true));
+        stats.hosts.push(host("east", vec![2], 0.0));
+        p.observe(stats, 2.0);
+        let line = p.line(true);
+        assert!(
+            line.ends_with("| hub 2 actors 850/s, east 1 actor 0/s"),
+            "{line}"
+        );
     }
 }

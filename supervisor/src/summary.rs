@@ -4,7 +4,7 @@
 use crate::members::Member;
 use crate::progress::Progress;
 use crate::{Plan, SupervisorError};
-use protocol::{Stats, run_folder};
+use protocol::{HostFigures, Stats, run_folder};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -42,6 +42,9 @@ pub struct Summary {
     /// Env steps per second of this start.
     pub env_steps_per_s: f64,
     pub episodes: Option<u64>,
+    /// Per host, what its actors brought since the buffer service's last start (a run
+    /// across hosts names several).
+    pub hosts: Option<Vec<HostFigures>>,
     pub imitation_success_last40: Option<f64>,
     /// Messages the buffer dropped, by reason (duplicates: resends after restarts).
     pub rejected: Option<BTreeMap<String, u64>>,
@@ -89,6 +92,7 @@ impl Summary {
             env_steps_at_start: p.steps_at_start,
             env_steps_per_s: p.rate(env_steps),
             episodes: stats.map(|s| s.episodes),
+            hosts: stats.map(|s| s.hosts.clone()),
             imitation_success_last40: stats.and_then(|s| s.imitation_success_last40),
             rejected: stats.map(|s| s.rejected.clone()),
             restarts: members
@@ -200,6 +204,7 @@ mod tests {
             env_steps_at_start: Some(0),
             env_steps_per_s: 1_500.0,
             episodes: Some(30),
+            hosts: Some(Vec::new()),
             imitation_success_last40: None,
             rejected: Some(BTreeMap::new()),
             restarts: BTreeMap::from([("learner".to_owned(), 1)]),
@@ -233,6 +238,7 @@ mod tests {
                 "env_steps_at_start",
                 "env_steps_per_s",
                 "episodes",
+                "hosts",
                 "imitation_success_last40",
                 "rejected",
                 "restarts",

@@ -16,7 +16,8 @@ use std::sync::Mutex;
 use std::time::{Duration, SystemTime};
 
 /// The command that makes every binary up to date.
-const FIX: &str = "run `cargo build --workspace --bins` before the tests (deploy/test.sh does)";
+const FIX: &str =
+    "run `cargo build --workspace --bins --tests` before the tests (deploy/test.sh does)";
 
 /// Panics with a one-line message naming the binary, the newer source and the fix when
 /// `binary` is older than one of its sources. Checked once per binary per test process.

@@ -32,7 +32,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = dir.join(name);
     assert!(
         path.exists(),
-        "{} is missing: run `cargo build --workspace --bins` before the tests (deploy/test.sh does)",
+        "{} is missing: run `cargo build --workspace --bins --tests` before the tests (deploy/test.sh does)",
         path.display()
     );
     fresh::assert_up_to_date(&path);
@@ -436,6 +436,14 @@ pub const SMALL: [&str; 8] = [
 /// `dtsil-run`'s arguments for a small Key-Door-Treasure run `run` with two actors in folder
 /// `dir` (add a budget and settings).
 pub fn small_kdt_args(run: &str, dir: &Path) -> Vec<String> {
+    let mut args = kdt_args(run, dir);
+    args.extend(SMALL.iter().map(|s| s.to_string()));
+    args
+}
+
+/// `dtsil-run`'s arguments for a Key-Door-Treasure run `run` with two actors in folder `dir`,
+/// on the config's own settings (its budget and target).
+pub fn kdt_args(run: &str, dir: &Path) -> Vec<String> {
     let dir = dir.to_str().unwrap();
     let head = [
         "--config",
@@ -447,7 +455,7 @@ pub fn small_kdt_args(run: &str, dir: &Path) -> Vec<String> {
         "--actors",
         "2",
     ];
-    head.iter().chain(&SMALL).map(|s| s.to_string()).collect()
+    head.iter().map(|s| s.to_string()).collect()
 }
 
 /// The Key-Door-Treasure experiment config.

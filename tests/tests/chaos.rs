@@ -184,8 +184,10 @@ fn a_run_killed_20_times_loses_no_episode_and_counts_none_twice() {
     );
     let rejected = summary["rejected"].as_object().unwrap();
     assert!(
-        rejected.keys().all(|k| k == "duplicate"),
-        "nothing but resends may be dropped: {rejected:?}"
+        rejected
+            .keys()
+            .all(|k| k == "duplicate" || k == "out_of_order"),
+        "nothing but resends, and episodes that came before a resend, may be dropped: {rejected:?}"
     );
 
     // The learner's updates only went forward, except that a restart went back to the

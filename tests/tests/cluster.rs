@@ -2,6 +2,7 @@
 //! run id and an actor host (one actor) on another, so that their processes share no
 //! iceoryx2 service and nothing passes between them but zenoh over TCP on 127.0.0.1.
 
+use actor::run::outbox::Outbox;
 use integration_tests::*;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -20,9 +21,12 @@ fn free_endpoint() -> String {
     format!("tcp/{}", listener.local_addr().unwrap())
 }
 
-/// `dtsil-run` on the small Key-Door-Treasure settings, `extra` appended.
-fn start_run(run: &str, dir: &Path, extra: &[&str], log: &Path) -> Proc {
-    let mut args = small_kdt_args(run, dir);
+/// How a test's Key-Door-Treasure run is set up: `kdt_args` or `small_kdt_args`.
+type Base = fn(&str, &Path) -> Vec<String>;
+
+/// `dtsil-run` on `base`'s Key-Door-Treasure settings, `extra` appended.
+fn start_run(base: Base, run: &str, dir: &Path, extra: &[&str], log: &Path) -> Proc {
+    let mut args = base(run, dir);
     args.extend(extra.iter().map(|s| s.to_string()));
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     Proc::spawn("dtsil-run", &refs, log)
@@ -42,7 +46,7 @@ fn episodes_by_slot(dir: &Path) -> BTreeMap<(u64, u64), Vec<u64>> {
     slots
 }
 
-/// A hub with actor 0 and an actor host with actor 1 of a small Key-Door-Treasure run.
+/// A hub with actor 0 and an actor host with actor 1 of a Key-Door-Treasure run.
 struct TwoHosts {
     hub_run: String,
     host_run: String,
@@ -54,15 +58,24 @@ struct TwoHosts {
 }
 
 impl TwoHosts {
-    /// Starts both with the same `settings` (dtsil-run options).
-    fn start(settings: &[&str]) -> Self {
+    /// Starts both on `base` with the same `settings` (dtsil-run options).
+    fn start(base: Base, settings: &[&str]) -> Self {
         let hub_run = unique_run("hub");
         let host_run = unique_run("host");
         let hub_dir = scratch_dir(&hub_run).join("run");
         let host_dir = scratch_dir(&host_run).join("run");
         let endpoint = free_endpoint();
-        let hub_args = ["--hub", "--listen", &endpoint, "--host-actors", "1"];
+        let hub_args = [
+            "--hub",
+            "--listen",
+            &endpoint,
+            "--host-actors",
+            "1",
+            "--host-name",
+            "hub",
+        ];
         let hub = start_run(
+            base,
             &hub_run,
             &hub_dir,
             &[&hub_args[..], settings].concat(),
@@ -77,8 +90,11 @@ impl TwoHosts {
             "1",
             "--host-actors",
             "1",
+            "--host-name",
+            "east",
         ];
         let host = start_run(
+            base,
             &host_run,
             &host_dir,
             &[&host_args[..], settings].concat(),
@@ -100,7 +116,7 @@ impl TwoHosts {
     fn finish(&mut self) -> (Value, Value) {
         for (proc, dir, limit) in [
             (&mut self.hub, &self.hub_dir, 20 * 60),
-            (&mut self.host, &self.host_dir, 60),
+            (&mut self.host, &self.host_dir, 120),
         ] {
             let status = proc.wait(Duration::from_secs(limit));
             assert!(
@@ -117,19 +133,42 @@ impl TwoHosts {
     }
 
     /// Every episode each actor says it finished is in the hub's buffer log exactly once,
-    /// in order; nothing of either run is left.
+    /// in order — but for the last ones of the remote actor, which may have finished after
+    /// the hub's buffer stopped: those must still be in its outbox, for a later start.
+    /// Nothing of either run is left.
     fn assert_every_episode_once(&self) {
         let slots = episodes_by_slot(&self.hub_dir);
+        let config: toml::Value =
+            toml::from_str(&fs::read_to_string(self.hub_dir.join("config.toml")).unwrap()).unwrap();
+        let envs = config["actors"]["envs"].as_integer().unwrap() as usize;
         for (actor, dir) in [(0, &self.hub_dir), (1, &self.host_dir)] {
             let finished = finished_per_env(&dir.join(format!("actor-{actor}.log")));
-            assert_eq!(finished.len(), 4, "actor {actor}");
+            assert_eq!(finished.len(), envs, "actor {actor}");
+            let outbox =
+                Outbox::open(Some(&dir.join(format!("actor-{actor}.outbox"))), 1 << 20).unwrap();
             for (env, &n) in finished.iter().enumerate() {
                 let numbers = slots.get(&(actor, env as u64)).cloned().unwrap_or_default();
-                let expected: Vec<u64> = (0..n).collect();
-                assert_eq!(numbers, expected, "actor {actor}, env {env}");
+                let held: Vec<u64> = (0..numbers.len() as u64).collect();
+                assert_eq!(numbers, held, "actor {actor}, env {env}: in order, once");
+                let kept: Vec<u64> = outbox
+                    .pending()
+                    .filter(|&(e, k)| e == env as u32 && k >= held.len() as u64)
+                    .map(|(_, k)| k)
+                    .collect();
+                let rest: Vec<u64> = (held.len() as u64..n).collect();
+                assert_eq!(
+                    kept, rest,
+                    "actor {actor}, env {env}: the rest in the outbox"
+                );
+                assert!(actor == 1 || rest.is_empty(), "the hub's actor drains");
             }
         }
-        assert_eq!(slots.len(), 8, "{:?}", slots.keys().collect::<Vec<_>>());
+        assert_eq!(
+            slots.len(),
+            2 * envs,
+            "{:?}",
+            slots.keys().collect::<Vec<_>>()
+        );
         for run in [&self.hub_run, &self.host_run] {
             assert!(no_process_of(run), "{}", processes_of(run));
             assert!(leftover_ipc_files(run).is_empty(), "{run}");
@@ -154,15 +193,45 @@ fn episodes(run: &str) -> u64 {
 }
 
 #[test]
-fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
-    // The hub's end reaches the actor host as 3 s without an answer at the latest.
-    let mut hosts = TwoHosts::start(&["--steps", "30000", "--set", "cluster.hub_timeout_s=3"]);
+fn a_run_across_two_hosts_learns_on_both_and_holds_every_episode_once() {
+    // The config's own settings, to its target; the hub's end reaches the actor host as 20 s
+    // without an answer (a loaded hub leaves some of its answers late: a shorter wait could
+    // end the actor host early).
+    let mut hosts = TwoHosts::start(kdt_args, &["--set", "cluster.hub_timeout_s=20"]);
     let (hub_run, endpoint) = (hosts.hub_run.clone(), hosts.endpoint.clone());
     // Garbage on the run's zenoh keys, from a peer that is neither bridge: counted as
     // rejected where it lands, and nothing else changes.
     wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
         s["episodes"].as_u64().unwrap_or(0) >= 20
     });
+    // Each host's actors and env steps/s, as the probe shows them.
+    let hosts_seen = wait_for_stats(&hub_run, Duration::from_secs(60), |s| {
+        s["hosts"].as_array().is_some_and(|hosts| {
+            hosts.len() == 2
+                && hosts
+                    .iter()
+                    .all(|h| h["steps_per_s"].as_f64().is_some_and(|r| r > 0.0))
+        })
+    });
+    let hosts_seen = &hosts_seen["hosts"];
+    assert_eq!(hosts_seen[0]["host"], "east", "{hosts_seen}");
+    assert_eq!(
+        hosts_seen[0]["actors"],
+        serde_json::json!([1]),
+        "{hosts_seen}"
+    );
+    assert_eq!(hosts_seen[1]["host"], "hub", "{hosts_seen}");
+    assert_eq!(
+        hosts_seen[1]["actors"],
+        serde_json::json!([0]),
+        "{hosts_seen}"
+    );
+    let out = run("dtsil-probe", &["--run", &hub_run, "stats"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("host east") && text.contains("host hub"),
+        "{text}"
+    );
     let intruder = bridge::Link {
         endpoint: endpoint.clone(),
         credentials: None,
@@ -183,8 +252,12 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
     intruder.close().wait().unwrap();
 
     let (summary, host_summary) = hosts.finish();
-    assert_eq!(summary["ended_by"], "step budget", "{summary}");
-    assert!(summary["updates"].as_u64().unwrap() >= 3, "{summary}");
+    assert_eq!(summary["ended_by"], "target return", "{summary}");
+    assert_eq!(summary["best_return"], 8.0, "{summary}");
+    let at_target = metrics(&hosts.hub_dir)
+        .into_iter()
+        .find(|m| m.imitation_probability > 0.0 && m.avg_return_last40.is_some_and(|a| a >= 7.5));
+    assert!(at_target.is_some(), "no update at avg40 ≥ 7.5: {summary}");
     assert_eq!(
         summary["rejected"]["undecodable"].as_u64(),
         Some(GARBAGE as u64),
@@ -196,6 +269,19 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
         "{host_summary}"
     );
     hosts.assert_every_episode_once();
+    // The summary splits the env steps by host.
+    let by_host: Vec<u64> = summary["hosts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h["env_steps"].as_u64().unwrap())
+        .collect();
+    assert!(by_host.len() == 2 && !by_host.contains(&0), "{summary}");
+    assert_eq!(
+        Some(by_host.iter().sum::<u64>()),
+        summary["env_steps"].as_u64(),
+        "{summary}"
+    );
     // The remote actor acted by the learner's newer weights: they crossed the other way.
     let remote_versions: Vec<u64> = dump(&hosts.hub_dir, usize::MAX)
         .iter()
@@ -217,7 +303,11 @@ fn a_run_across_two_hosts_trains_on_both_and_holds_every_episode_once() {
 
 #[test]
 fn a_killed_bridge_and_a_cut_link_lose_no_episode_and_count_none_twice() {
-    let mut hosts = TwoHosts::start(&["--steps", "90000"]);
+    // The actor host outlasts the 30 s cut below, and ends within 45 s of the hub's end.
+    let mut hosts = TwoHosts::start(
+        small_kdt_args,
+        &["--steps", "90000", "--set", "cluster.hub_timeout_s=45"],
+    );
     let (hub_run, host_run) = (hosts.hub_run.clone(), hosts.host_run.clone());
     wait_for_stats(&hub_run, Duration::from_secs(120), |s| {
         s["episodes"].as_u64().unwrap_or(0) >= 20

@@ -315,7 +315,10 @@ fn ipc_buffer_requests_and_answers() {
         },
         BufferRequest::Received { sender: 77 },
         BufferRequest::Commit { round: 5 },
-        BufferRequest::Ledger { actor: 1 },
+        BufferRequest::Ledger {
+            actor: 1,
+            host: "east".into(),
+        },
     ];
     let seeds: Vec<Vec<u8>> = requests.iter().map(codec::encode).collect();
     fuzz("buffer request", &seeds, no_repair, |b| {
@@ -340,6 +343,12 @@ fn ipc_buffer_requests_and_answers() {
         }]),
         BufferResponse::Stats(Stats {
             rejected: [("undecodable".to_owned(), 3)].into(),
+            hosts: vec![protocol::HostFigures {
+                host: "east".into(),
+                actors: vec![1, 2],
+                env_steps: 5_000,
+                steps_per_s: 420.0,
+            }],
             ..Stats::default()
         }),
         BufferResponse::Entry(Some(protocol::EntryDetail {

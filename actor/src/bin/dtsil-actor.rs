@@ -69,6 +69,10 @@ struct RunArgs {
     /// `<run folder>/actor-N.outbox`).
     #[arg(long, value_name = "FILE")]
     outbox: Option<PathBuf>,
+    /// The name of this host in the buffer's per-host figures (dtsil-run gives its
+    /// `--host-name`).
+    #[arg(long, value_name = "NAME", default_value_t = protocol::run::this_host())]
+    host: String,
 }
 
 #[derive(Args)]
@@ -198,8 +202,14 @@ fn run_command(args: RunArgs) -> Result<(), String> {
     let config =
         experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)
             .map_err(|e| e.to_string())?;
-    actor::run::run_actor(&args.run, &config, args.actor_id, args.outbox.as_deref())
-        .map_err(|e| e.to_string())
+    actor::run::run_actor(
+        &args.run,
+        &config,
+        args.actor_id,
+        &args.host,
+        args.outbox.as_deref(),
+    )
+    .map_err(|e| e.to_string())
 }
 
 fn demos_command(args: DemosArgs) -> Result<(), String> {

@@ -49,6 +49,8 @@ pub struct BufferLink<'a> {
     client: BufferClient<'a>,
     outbox: Outbox,
     actor: u32,
+    /// The host the actor runs on, named in every ledger request.
+    host: String,
     /// Sync mode: every request waits up to `patient`, and a timeout is an error.
     patient: Option<Duration>,
     /// Since when the buffer service has not answered.
@@ -56,12 +58,13 @@ pub struct BufferLink<'a> {
 }
 
 impl<'a> BufferLink<'a> {
-    /// Connects actor `actor` and waits for the buffer's first ledger (as long as it
+    /// Connects actor `actor` of host `host` and waits for the buffer's first ledger (as long as it
     /// takes); returns the link and, per env, the number of the env's next episode: past
     /// both what the buffer holds and what the outbox kept from a previous run.
     pub fn connect(
         endpoint: &'a Endpoint,
         actor: u32,
+        host: &str,
         outbox: Outbox,
         patient: Option<Duration>,
     ) -> Result<Option<(Self, NextEpisodes)>, ActorError> {
@@ -71,6 +74,7 @@ impl<'a> BufferLink<'a> {
             client: endpoint.buffer_client(false)?,
             outbox,
             actor,
+            host: host.to_owned(),
             patient,
             away_since: None,
         };
@@ -110,10 +114,13 @@ impl<'a> BufferLink<'a> {
     }
 
     fn ledger(&mut self, timeout: Duration) -> Result<ActorLedger, IpcError> {
-        match self
-            .client
-            .request(&BufferRequest::Ledger { actor: self.actor }, timeout)?
-        {
+        match self.client.request(
+            &BufferRequest::Ledger {
+                actor: self.actor,
+                host: self.host.clone(),
+            },
+            timeout,
+        )? {
             BufferResponse::Ledger(ledger) => Ok(ledger),
             other => Err(IpcError::UnexpectedAnswer {
                 request: "ledger",

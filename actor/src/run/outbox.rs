@@ -157,6 +157,11 @@ impl Outbox {
         self.pending.len() >= self.capacity
     }
 
+    /// The (env, episode) of every pending episode, oldest first.
+    pub fn pending(&self) -> impl Iterator<Item = (u32, u64)> + '_ {
+        self.pending.iter().map(|s| (s.env, s.episode))
+    }
+
     /// Per env, the number after the last pending episode.
     pub fn next_episodes(&self) -> BTreeMap<u32, u64> {
         let mut next = BTreeMap::new();

@@ -30,6 +30,11 @@ const IPC_TIMEOUT: Duration = Duration::from_secs(60);
 const FRAMES_TIMEOUT: Duration = Duration::from_millis(500);
 /// How long an actor waits for the learner's first weights.
 const FIRST_WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
+/// Async mode: how long an actor waits at the staleness bound before it meets the learner
+/// again where both are. Rollouts lost on the way (a bridge killed, a link cut) never feed
+/// an update, so the updates the bound counts on may never come; far longer than an update
+/// takes, so only a learner short of rollouts is met again.
+const RESYNC_AFTER: Duration = Duration::from_secs(60);
 
 /// Runs actor `actor_id` of `run` until a termination signal. With `outbox`, finished
 /// episodes are also kept in that file until the buffer has them on disk, so a restarted
@@ -38,10 +43,11 @@ pub fn run_actor(
     run: &RunId,
     config: &ExperimentConfig,
     actor_id: u32,
+    host: &str,
     outbox: Option<&std::path::Path>,
 ) -> Result<(), ActorError> {
     let endpoint = Endpoint::join(run, &format!("actor-{actor_id}"))?;
-    let Some(mut actor) = Actor::setup(&endpoint, config, actor_id, outbox)? else {
+    let Some(mut actor) = Actor::setup(&endpoint, config, actor_id, host, outbox)? else {
         return Ok(());
     };
     tracing::info!(
@@ -99,13 +105,14 @@ impl<'a> Actor<'a> {
         endpoint: &'a Endpoint,
         config: &'a ExperimentConfig,
         id: u32,
+        host: &str,
         outbox: Option<&std::path::Path>,
     ) -> Result<Option<Self>, ActorError> {
         let sync = config.run.sync;
         let outbox = Outbox::open(outbox, config.actors.outbox_episodes)?
             .resending_after((!config.run.sync).then_some(RESEND_AFTER));
         let Some((buffer, next_episodes)) =
-            BufferLink::connect(endpoint, id, outbox, sync.then_some(IPC_TIMEOUT))?
+            BufferLink::connect(endpoint, id, host, outbox, sync.then_some(IPC_TIMEOUT))?
         else {
             return Ok(None);
         };
@@ -391,20 +398,49 @@ impl<'a> Actor<'a> {
     /// staleness bound's, and otherwise takes newer weights if there are any.
     fn pick_up_weights(&mut self) -> Result<Flow, ActorError> {
         let policy = &mut self.policy;
-        let wanted = if self.config.run.sync {
+        let mut wanted = if self.config.run.sync {
             Some(self.round)
         } else {
             staleness_bound(self.config, self.round - policy.met.0).map(|u| policy.met.1 + u)
         }
         // Weights already loaded may be new enough: no new version will come for them.
         .filter(|&v| v > policy.version);
-        let timeout = if wanted.is_some() {
-            IPC_TIMEOUT * 10
-        } else {
-            Duration::ZERO
+        let sync = self.config.run.sync;
+        let timeout = match (wanted, sync) {
+            (None, _) => Duration::ZERO,
+            (Some(_), true) => IPC_TIMEOUT * 10,
+            (Some(_), false) => RESYNC_AFTER,
         };
         let incarnation = Some(policy.incarnation);
-        match wait_for_weights(self.endpoint, &self.weights, incarnation, wanted, timeout)? {
+        let newest = match wait_for_weights(
+            self.endpoint,
+            &self.weights,
+            incarnation,
+            wanted,
+            timeout,
+        ) {
+            Err(ActorError::NoWeights { version, .. }) if !sync => {
+                tracing::warn!(
+                    "actor {}: no weights of version {} within {} s (rollouts lost on the way?): meeting the learner again at round {}, version {}",
+                    self.id,
+                    version.unwrap_or(0),
+                    RESYNC_AFTER.as_secs(),
+                    self.round,
+                    policy.version
+                );
+                policy.met = (self.round, policy.version);
+                wanted = None;
+                wait_for_weights(
+                    self.endpoint,
+                    &self.weights,
+                    incarnation,
+                    None,
+                    Duration::ZERO,
+                )?
+            }
+            other => other?,
+        };
+        match newest {
             Some(w) if w.version > policy.version || w.incarnation != policy.incarnation => {
                 if w.incarnation != policy.incarnation {
                     // The learner restarted from a checkpoint: its versions count from there.

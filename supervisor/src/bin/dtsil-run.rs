@@ -81,6 +81,22 @@ struct Cli {
     /// The id of this host's first actor: each host of a run takes its own ids [default: 0].
     #[arg(long, value_name = "K", default_value_t = 0)]
     first_actor: usize,
+    /// This host's name on the progress line and in `dtsil-probe stats` [default: the
+    /// machine's host name].
+    #[arg(long, value_name = "NAME", value_parser = host_name)]
+    host_name: Option<String>,
+}
+
+/// A host name as the per-host figures show it: 1 to 64 bytes of visible characters.
+fn host_name(s: &str) -> Result<String, String> {
+    let visible = |c: char| !c.is_whitespace() && !c.is_control();
+    if s.is_empty() || s.len() > protocol::MAX_HOST_NAME || !s.chars().all(visible) {
+        return Err(format!(
+            "host name {s:?} is not valid: use 1 to {} characters without spaces",
+            protocol::MAX_HOST_NAME
+        ));
+    }
+    Ok(s.to_owned())
 }
 
 fn main() -> ExitCode {
@@ -160,6 +176,10 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
         demos: cli.demos.clone(),
         cluster,
         actors: first..first + count,
+        host_name: cli
+            .host_name
+            .clone()
+            .unwrap_or_else(protocol::run::this_host),
     };
     let summary = supervise(&plan)?;
     eprintln!("{}", summary.to_json());
