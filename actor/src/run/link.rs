@@ -58,9 +58,9 @@ pub struct BufferLink<'a> {
 }
 
 impl<'a> BufferLink<'a> {
-    /// Connects actor `actor` of host `host` and waits for the buffer's first ledger (as long as it
-    /// takes); returns the link and, per env, the number of the env's next episode: past
-    /// both what the buffer holds and what the outbox kept from a previous run.
+    /// Connects actor `actor` of host `host` and waits for the buffer's first ledger (as
+    /// long as it takes); returns the link and, per env, the number of the env's next
+    /// episode: past both what the buffer holds and what the outbox kept from a previous run.
     pub fn connect(
         endpoint: &'a Endpoint,
         actor: u32,
