@@ -79,7 +79,7 @@ fn bench_path(episodes_per_publisher: usize, weights: &[u8], bridged: bool) -> F
     let hub = Endpoint::join(&hub_run.parse::<RunId>().unwrap(), "bench").unwrap();
     let actor_side = Endpoint::join(&actor_run.parse::<RunId>().unwrap(), "bench-a").unwrap();
     let mut hub_client = hub.buffer_client(true).unwrap();
-    let mut actor_client = actor_side.buffer_client(true).unwrap();
+    let mut actor_client = actor_side.buffer_client(false).unwrap();
     // The actor side's requests are answered (through the bridges, once they are linked).
     let linked = Instant::now();
     while actor_client
@@ -151,7 +151,8 @@ fn stats(client: &mut BufferClient) -> Stats {
 }
 
 /// Two `dtsil-buffer send` processes on `send_run`; env steps per second ingested, from the
-/// first episode the buffer holds to the last, and those seconds.
+/// senders' start to the buffer's last episode (a bridge queues and then relays in bursts,
+/// so the buffer's own first-to-last time would flatter it), and those seconds.
 fn ingest(
     client: &mut BufferClient,
     send_run: &str,
@@ -168,6 +169,7 @@ fn ingest(
         })
         .collect();
     let total_episodes = 2 * episodes_per_publisher as u64;
+    let started = Instant::now();
     let mut senders: Vec<_> = files
         .iter()
         .enumerate()
@@ -179,26 +181,18 @@ fn ingest(
             )
         })
         .collect();
-    let mut first = None;
-    let last;
-    loop {
+    let steps = loop {
         let s = stats(client);
-        let now = Instant::now();
-        if s.episodes > 0 && first.is_none() {
-            first = Some((now, s.steps));
-        }
         if s.episodes >= total_episodes {
-            last = (now, s.steps);
-            break;
+            break s.steps;
         }
         std::thread::sleep(Duration::from_millis(1));
-    }
+    };
+    let secs = started.elapsed().as_secs_f64();
     for s in &mut senders {
         assert!(s.wait(Duration::from_secs(120)).success());
     }
-    let ((t0, steps0), (t1, steps1)) = (first.unwrap(), last);
-    let secs = (t1 - t0).as_secs_f64();
-    ((steps1 - steps0) as f64 / secs, secs)
+    (steps as f64 / secs, secs)
 }
 
 /// `n` demo requests one after another against the full buffer, µs each.
