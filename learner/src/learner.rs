@@ -39,6 +39,17 @@ pub struct Learner<'a> {
     sil: Option<SilReplay>,
 }
 
+/// PPO's hyper-parameters as the config gives them (Table 2).
+pub fn ppo_hyper(config: &ExperimentConfig) -> PpoHyper {
+    PpoHyper {
+        lr: config.ppo.lr,
+        clip: config.ppo.clip,
+        value_coef: config.ppo.value_coef,
+        entropy_coef: config.ppo.entropy_coef,
+        max_grad_norm: config.ppo.max_grad_norm,
+    }
+}
+
 /// The policy shape a config implies (Appendix E with the env's sizes).
 pub fn policy_config(config: &ExperimentConfig, env: &dyn Domain) -> PolicyConfig {
     let mut pc = match env.action_space() {
@@ -88,13 +99,7 @@ pub fn run_learner(
     })?;
     let env = make_domain(&config.env.name, config.env.map.as_deref())?;
     let pc = policy_config(&config, env.as_ref());
-    let hyper = PpoHyper {
-        lr: config.ppo.lr,
-        clip: config.ppo.clip,
-        value_coef: config.ppo.value_coef,
-        entropy_coef: config.ppo.entropy_coef,
-        max_grad_norm: config.ppo.max_grad_norm,
-    };
+    let hyper = ppo_hyper(&config);
     let (mut trainer, state) = match resume {
         Some(path) => {
             let state = checkpoint::load(path)?;

@@ -8,7 +8,7 @@
 
 use experiment::config::ExperimentConfig;
 use integration_tests::*;
-use policy::{PpoHyper, Trainer};
+use policy::Trainer;
 use protocol::ipc::{BufferClient, Endpoint};
 use protocol::{BufferRequest, BufferResponse, RunId, Stats, Weights};
 use std::net::TcpListener;
@@ -53,14 +53,7 @@ fn kdt_weights() -> Vec<u8> {
     let config = ExperimentConfig::load_with(Some(Path::new(KDT_CONFIG)), &[]).unwrap();
     let env = envs::make_domain(&config.env.name, None).unwrap();
     let pc = learner::learner::policy_config(&config, env.as_ref());
-    let hyper = PpoHyper {
-        lr: config.ppo.lr,
-        clip: config.ppo.clip,
-        value_coef: config.ppo.value_coef,
-        entropy_coef: config.ppo.entropy_coef,
-        max_grad_norm: config.ppo.max_grad_norm,
-    };
-    Trainer::new(&pc, 0, hyper).weights()
+    Trainer::new(&pc, 0, learner::learner::ppo_hyper(&config)).weights()
 }
 
 /// The buffer service (and the weights' publisher) on one prefix; publishers, requests and
