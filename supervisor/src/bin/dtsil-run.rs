@@ -78,7 +78,7 @@ struct Cli {
     /// --join all from --first-actor on].
     #[arg(long, value_name = "N")]
     host_actors: Option<usize>,
-    /// The id of this host's first actor: each host of a run takes its own ids [default: 0].
+    /// The id of this host's first actor: each host of a run takes its own ids.
     #[arg(long, value_name = "K", default_value_t = 0)]
     first_actor: usize,
     /// This host's name on the progress line and in `dtsil-probe stats` [default: the
