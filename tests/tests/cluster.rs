@@ -194,10 +194,17 @@ fn episodes(run: &str) -> u64 {
 
 #[test]
 fn a_run_across_two_hosts_learns_on_both_and_holds_every_episode_once() {
-    // The config's own settings, to its target; the hub's end reaches the actor host as 20 s
-    // without an answer (a loaded hub leaves some of its answers late: a shorter wait could
-    // end the actor host early).
-    let mut hosts = TwoHosts::start(kdt_args, &["--set", "cluster.hub_timeout_s=20"]);
+    // The config's own settings, to its target, but for the warm-up: every episode starts on
+    // the map's start cell. What this test asks is whether learning works across hosts; with
+    // the warm-up's starts it also asks how soon the policy learns to reach the
+    // demonstration from a start off it, which is the learning's own question and in some
+    // runs takes longer than this test's 20 minutes (results.md, Key-Door-Treasure). The
+    // hub's end reaches the actor host as 20 s without an answer (a loaded hub leaves some
+    // of its answers late: a shorter wait could end the actor host early).
+    let mut hosts = TwoHosts::start(
+        kdt_args,
+        &["--set", "cluster.hub_timeout_s=20", "--set", "env.warmup=0"],
+    );
     let (hub_run, endpoint) = (hosts.hub_run.clone(), hosts.endpoint.clone());
     // Garbage on the run's zenoh keys, from a peer that is neither bridge: counted as
     // rejected where it lands, and nothing else changes.

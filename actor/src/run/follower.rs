@@ -39,15 +39,17 @@ pub struct DemoFollower {
 }
 
 impl DemoFollower {
-    /// Follows `demo` from an episode that starts at `start`: an agent that starts on the
-    /// demonstration's e_0 has visited it (u = 0). An empty demonstration is §4.1's
-    /// all-zero one of an empty buffer, which is never matched and never completed.
+    /// Follows `demo` from an episode that starts at `start`. An agent that starts on one of
+    /// the demonstration's states (the domain's random warm-up may have put it on e_0 or
+    /// further along) has joined it there: u is that state's index and the first chunk
+    /// starts at it. An empty demonstration is §4.1's all-zero one of an empty buffer,
+    /// which is never matched and never completed.
     pub fn new(demo: Vec<Embedding>, start: &Embedding, rules: FollowRules) -> Self {
-        let u = if demo.first() == Some(start) { 0 } else { -1 };
+        let joined = demo.iter().position(|e| e == start);
         Self {
+            u: joined.map_or(-1, |i| i as isize),
+            chunk_start: joined.unwrap_or(0),
             demo,
-            u,
-            chunk_start: 0,
             rules,
         }
     }
@@ -60,12 +62,16 @@ impl DemoFollower {
     /// u ← u + j), else 0. Then §4.1's chunking: once u is within the last Δt + 1
     /// positions of the current chunk, the next chunk starts at u.
     ///
-    /// An agent whose episode started off the demonstration (the domain's random warm-up
-    /// moved it) joins it here: the chunk starts again at u, so that the policy's GRU state
-    /// is fresh where the demonstration's own states begin, as SL teaches them. With the
-    /// detour in its GRU state instead, the policy may not recognise e^g_u at all: where a
-    /// demonstration stays on e_0 for a step (a bump into a wall), e_0 after a detour looks
-    /// like e_1, and a policy that waits there waits for the rest of the episode.
+    /// An agent whose episode started off the demonstration joins it at the first of its
+    /// states it reaches, wherever that is in the demonstration: the warm-up scatters the
+    /// starts around e_0, and an agent that meets the demonstration's path further along
+    /// is on it as surely as one that walks back to e_0 (which the policy, conditioned on
+    /// chunks that begin at e_0, has no reason to do). The chunk starts again at u where it
+    /// joins, so that the policy's GRU state is fresh where the demonstration's own states
+    /// begin, as SL teaches them. With the detour in its GRU state instead, the policy may
+    /// not recognise e^g_u at all: where a demonstration stays on e_0 for a step (a bump
+    /// into a wall), e_0 after a detour looks like e_1, and a policy that waits there waits
+    /// for the rest of the episode.
     pub fn observe(&mut self, next: &Embedding, env_reward: f32) -> Followed {
         let mut followed = Followed {
             reward: 0.0,
@@ -75,16 +81,17 @@ impl DemoFollower {
         if self.is_complete() {
             return followed;
         }
-        let hit = (1..=self.rules.delta_t).find(|&j| {
-            let i = self.u + j as isize;
-            i >= 0 && (i as usize) < self.demo.len() && self.demo[i as usize] == *next
-        });
-        if let Some(j) = hit {
-            let joins = self.u < 0;
-            self.u += j as isize;
+        let joins = self.u < 0;
+        let reached = if joins {
+            self.demo.iter().position(|e| e == next)
+        } else {
+            let u = self.u as usize;
+            (u + 1..=u + self.rules.delta_t).find(|&i| self.demo.get(i) == Some(next))
+        };
+        if let Some(u) = reached {
+            self.u = u as isize;
             followed.reward = self.rules.shaping.apply(env_reward) + self.rules.imitation_reward;
             followed.completed = self.is_complete();
-            let u = self.u as usize;
             let window_end = self.chunk_start + self.rules.m;
             let nears_end = u + self.rules.delta_t >= window_end && u <= window_end;
             if !followed.completed && (joins || nears_end) {
@@ -212,6 +219,26 @@ mod tests {
         assert!(r.reward > 0.0 && !r.chunk_switched);
         assert!(!f.observe(&e(6), 0.0).chunk_switched);
         assert!(f.observe(&e(7), 0.0).completed);
+    }
+
+    #[test]
+    fn an_agent_joins_wherever_it_first_meets_the_demonstration_and_then_keeps_its_order() {
+        let demo: Vec<_> = (0..20).map(e).collect();
+        // Started on e_3 (the warm-up walked it along the demonstration's path): joined
+        // there before its first step, the first chunk starting at e_3.
+        let f = DemoFollower::new(demo.clone(), &e(3), rules(2, 10));
+        assert_eq!(f.chunk().next(), Some(Some(&e(3))));
+        assert!((f.success_ratio() - 3.0 / 19.0).abs() < 1e-6);
+        // Started off it: the first demonstration state it reaches, however far along,
+        // joins it; from there on only the next Δt states count.
+        let mut f = DemoFollower::new(demo.clone(), &e(42), rules(2, 10));
+        let r = f.observe(&e(7), 0.0);
+        assert!(r.reward > 0.0 && r.chunk_switched);
+        assert_eq!(f.chunk().next(), Some(Some(&e(7))));
+        assert_eq!(f.observe(&e(12), 0.0).reward, 0.0);
+        assert!(f.observe(&e(9), 0.0).reward > 0.0);
+        // Started on the last state: nothing is left to follow.
+        assert!(DemoFollower::new(demo, &e(19), rules(2, 10)).is_complete());
     }
 
     #[test]

@@ -110,7 +110,13 @@ impl Slot {
         let (demo_mode, demo) = demo.unwrap_or((DemoMode::None, Vec::new()));
         self.follower = DemoFollower::new(demo, &start, rules);
         self.demo_mode = demo_mode;
-        self.mode = Mode::Policy;
+        // A start on the demonstration's last state has nothing left to follow: it explores
+        // from there, as after any completed demonstration.
+        self.mode = if self.follower.is_complete() {
+            Mode::Random
+        } else {
+            Mode::Policy
+        };
         self.episode = Episode {
             header,
             start,
