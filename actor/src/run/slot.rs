@@ -188,3 +188,35 @@ impl Slot {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    const RULES: FollowRules = FollowRules {
+        delta_t: 2,
+        m: 10,
+        imitation_reward: 0.1,
+        shaping: experiment::config::RewardShaping::Clip2,
+    };
+
+    fn begin(slot: &mut Slot, demo: Vec<Embedding>) {
+        let features = slot.env.feature_dim();
+        let header = EpisodeHeader::default();
+        slot.begin_episode(0, Some((DemoMode::Explore, demo)), RULES, header, features);
+    }
+
+    #[test]
+    fn a_start_on_the_demonstrations_last_state_explores_from_the_first_step() {
+        // No warm-up: every episode starts on the map's start cell.
+        let env = envs::make_env("key-door-treasure", None, Some(0)).unwrap();
+        let mut slot = Slot::new(env, ChaCha8Rng::seed_from_u64(0), RULES, 0, 0, 0);
+        let start = slot.env.reset(0);
+        let elsewhere = Embedding::new(&[5, 5, 0]).unwrap();
+        begin(&mut slot, vec![elsewhere, start]);
+        assert_eq!(slot.mode, Mode::Random);
+        begin(&mut slot, vec![start, elsewhere]);
+        assert_eq!(slot.mode, Mode::Policy);
+    }
+}
