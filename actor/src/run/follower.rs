@@ -45,7 +45,7 @@ impl DemoFollower {
     /// starts at it. An empty demonstration is §4.1's all-zero one of an empty buffer,
     /// which is never matched and never completed.
     pub fn new(demo: Vec<Embedding>, start: &Embedding, rules: FollowRules) -> Self {
-        let joined = demo.iter().position(|e| e == start);
+        let joined = join_index(&demo, start);
         Self {
             u: joined.map_or(-1, |i| i as isize),
             chunk_start: joined.unwrap_or(0),
@@ -83,7 +83,7 @@ impl DemoFollower {
         }
         let joins = self.u < 0;
         let reached = if joins {
-            self.demo.iter().position(|e| e == next)
+            join_index(&self.demo, next)
         } else {
             let u = self.u as usize;
             (u + 1..=u + self.rules.delta_t).find(|&i| self.demo.get(i) == Some(next))
@@ -125,6 +125,12 @@ impl DemoFollower {
     pub fn target(&self) -> Option<Embedding> {
         self.demo.last().copied()
     }
+}
+
+/// Where an agent not yet on `demo` joins it on reaching `e`: the first index holding `e`
+/// (at its start, or at any later step).
+fn join_index(demo: &[Embedding], e: &Embedding) -> Option<usize> {
+    demo.iter().position(|d| d == e)
 }
 
 #[cfg(test)]
