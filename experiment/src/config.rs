@@ -227,6 +227,21 @@ pub struct DtsilConfig {
     pub sl_batch: usize,
     /// f of Eq. 1, the env reward as the agent's reward sees it (the baselines' too).
     pub reward_shaping: RewardShaping,
+    /// Who acts once the demonstration's last state has been visited.
+    pub after_demo: AfterDemo,
+}
+
+/// Who acts between a completed demonstration and the episode's end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AfterDemo {
+    /// §3.4 and Fig. 2: uniformly random actions, which the learner does not train on.
+    #[default]
+    Random,
+    /// The authors' published code: the policy goes on acting, conditioned on the
+    /// demonstration's last chunk, with reward 0 (nothing is left to match), and PPO trains
+    /// on those steps as on the rest of the episode.
+    Policy,
 }
 
 /// f(r_t) of Eq. 1 (§4.1): 2·clip(r, −1, 1) on the grid domains and Atari, r itself on the
@@ -262,6 +277,7 @@ impl Default for DtsilConfig {
             sl_accuracy_threshold: 0.85,
             sl_batch: 32,
             reward_shaping: RewardShaping::Clip2,
+            after_demo: AfterDemo::Random,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Following a demonstration (§3.4, §4.1): the imitation reward of Eq. 1, the soft-order
 //! index u, and the chunks of m + 1 embeddings the policy sees.
 
-pub use experiment::config::RewardShaping;
+pub use experiment::config::{AfterDemo, RewardShaping};
 use protocol::Embedding;
 
 /// The constants of Eq. 1 and §4.1.
@@ -14,6 +14,8 @@ pub struct FollowRules {
     /// r^im.
     pub imitation_reward: f32,
     pub shaping: RewardShaping,
+    /// Who acts once the demonstration is complete.
+    pub after_demo: AfterDemo,
 }
 
 /// What one step did to the follower.
@@ -24,7 +26,7 @@ pub struct Followed {
     /// The policy now sees the next chunk (its GRU state is reset).
     pub chunk_switched: bool,
     /// The last embedding of the demonstration was reached: from here on the agent
-    /// explores with random actions.
+    /// explores, as [`AfterDemo`] says.
     pub completed: bool,
 }
 
@@ -147,6 +149,7 @@ mod tests {
             m,
             imitation_reward: 0.1,
             shaping: RewardShaping::Clip2,
+            after_demo: AfterDemo::Random,
         }
     }
 

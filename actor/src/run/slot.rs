@@ -1,7 +1,7 @@
 //! One env of an actor process with everything that follows it through an episode: its RNG,
 //! its demonstration, the policy's GRU state, the episode and the rollout segment so far.
 
-use super::follower::{DemoFollower, FollowRules};
+use super::follower::{AfterDemo, DemoFollower, FollowRules};
 use envs::Env;
 use protocol::{Action, DemoMode, Embedding, Episode, EpisodeHeader, RolloutSegment, Step};
 use rand_chacha::ChaCha8Rng;
@@ -112,7 +112,7 @@ impl Slot {
         self.demo_mode = demo_mode;
         // A start on the demonstration's last state has nothing left to follow: it explores
         // from there, as after any completed demonstration.
-        self.mode = if self.follower.is_complete() {
+        self.mode = if self.follower.is_complete() && rules.after_demo == AfterDemo::Random {
             Mode::Random
         } else {
             Mode::Policy
@@ -199,6 +199,7 @@ mod tests {
         m: 10,
         imitation_reward: 0.1,
         shaping: experiment::config::RewardShaping::Clip2,
+        after_demo: experiment::config::AfterDemo::Random,
     };
 
     fn begin(slot: &mut Slot, demo: Vec<Embedding>) {
@@ -217,6 +218,23 @@ mod tests {
         begin(&mut slot, vec![elsewhere, start]);
         assert_eq!(slot.mode, Mode::Random);
         begin(&mut slot, vec![start, elsewhere]);
+        assert_eq!(slot.mode, Mode::Policy);
+    }
+
+    #[test]
+    fn with_the_policy_acting_after_the_demonstration_a_start_on_its_end_stays_the_policys() {
+        let env = envs::make_env("key-door-treasure", None, Some(0)).unwrap();
+        let rules = FollowRules {
+            after_demo: AfterDemo::Policy,
+            ..RULES
+        };
+        let mut slot = Slot::new(env, ChaCha8Rng::seed_from_u64(0), rules, 0, 0, 0);
+        let start = slot.env.reset(0);
+        let elsewhere = Embedding::new(&[5, 5, 0]).unwrap();
+        let features = slot.env.feature_dim();
+        let demo = Some((DemoMode::Explore, vec![elsewhere, start]));
+        slot.begin_episode(0, demo, rules, EpisodeHeader::default(), features);
+        assert!(slot.follower.is_complete());
         assert_eq!(slot.mode, Mode::Policy);
     }
 }

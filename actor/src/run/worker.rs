@@ -7,7 +7,7 @@
 //! [`Actor::stop`]; a round is `rollout_len` calls of [`Actor::step`].
 
 use super::error::ActorError;
-use super::follower::FollowRules;
+use super::follower::{AfterDemo, FollowRules};
 use super::inputs::{BatchInputs, draw_action};
 use super::link::{BufferLink, DemoReply, Flow};
 use super::outbox::{Outbox, RESEND_AFTER};
@@ -134,6 +134,7 @@ impl<'a> Actor<'a> {
             m: config.dtsil.demo_len,
             imitation_reward: config.dtsil.imitation_reward,
             shaping: config.dtsil.reward_shaping,
+            after_demo: config.dtsil.after_demo,
         };
 
         let k = config.actors.envs;
@@ -314,10 +315,13 @@ impl<'a> Actor<'a> {
                 seg.log_probs.push(log_prob);
                 seg.values.push(out.values[i]);
                 seg.rewards.push(reward);
-                seg.dones.push(transition.done || followed.completed);
+                // Random actions after a completed demonstration are not the policy's: its
+                // segment ends there. A policy that acts on is trained on to the episode's end.
+                let hands_over = followed.completed && self.rules.after_demo == AfterDemo::Random;
+                seg.dones.push(transition.done || hands_over);
                 slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
                 slot.reset_next = false;
-                if followed.completed {
+                if hands_over {
                     slot.mode = Mode::Random;
                 } else if followed.chunk_switched {
                     slot.load_chunk(feature_dim);

@@ -175,6 +175,21 @@ mod tests {
     }
 
     #[test]
+    fn who_acts_after_the_demonstration_is_random_unless_the_policy_is_named() {
+        use crate::config::AfterDemo;
+        assert_eq!(
+            ExperimentConfig::parse("").unwrap().dtsil.after_demo,
+            AfterDemo::Random
+        );
+        let c = ExperimentConfig::parse("[dtsil]\nafter_demo = \"policy\"\n").unwrap();
+        assert_eq!(c.dtsil.after_demo, AfterDemo::Policy);
+        let e = ExperimentConfig::parse("[dtsil]\nafter_demo = \"teleport\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("teleport") && e.contains("random"), "{e}");
+    }
+
+    #[test]
     fn out_of_range_values_name_the_key() {
         let e = ExperimentConfig::parse("[dtsil]\ndelta_t = 20\n")
             .unwrap_err()
