@@ -109,6 +109,12 @@ impl DemoFollower {
         !self.demo.is_empty() && self.u == self.demo.len() as isize - 1
     }
 
+    /// The demonstration is complete and random actions act from here on (§3.4), not the
+    /// policy.
+    pub fn hands_over_to_random_actions(&self) -> bool {
+        self.is_complete() && self.rules.after_demo == AfterDemo::Random
+    }
+
     /// The chunk the policy sees: m + 1 embeddings from the chunk start, `None` where the
     /// demonstration has ended (zero-padded by the caller) or is the all-zero one.
     pub fn chunk(&self) -> impl Iterator<Item = Option<&Embedding>> + '_ {

@@ -1,7 +1,7 @@
 //! One env of an actor process with everything that follows it through an episode: its RNG,
 //! its demonstration, the policy's GRU state, the episode and the rollout segment so far.
 
-use super::follower::{AfterDemo, DemoFollower, FollowRules};
+use super::follower::{DemoFollower, FollowRules};
 use envs::Env;
 use protocol::{Action, DemoMode, Embedding, Episode, EpisodeHeader, RolloutSegment, Step};
 use rand_chacha::ChaCha8Rng;
@@ -112,7 +112,7 @@ impl Slot {
         self.demo_mode = demo_mode;
         // A start on the demonstration's last state has nothing left to follow: it explores
         // from there, as after any completed demonstration.
-        self.mode = if self.follower.is_complete() && rules.after_demo == AfterDemo::Random {
+        self.mode = if self.follower.hands_over_to_random_actions() {
             Mode::Random
         } else {
             Mode::Policy
@@ -202,38 +202,38 @@ mod tests {
         after_demo: experiment::config::AfterDemo::Random,
     };
 
-    fn begin(slot: &mut Slot, demo: Vec<Embedding>) {
+    /// A slot on Key-Door-Treasure without warm-up, so every episode starts on the map's
+    /// start cell, which it returns beside another cell.
+    fn slot_at_start(rules: FollowRules) -> (Slot, Embedding, Embedding) {
+        let env = envs::make_env("key-door-treasure", None, Some(0)).unwrap();
+        let mut slot = Slot::new(env, ChaCha8Rng::seed_from_u64(0), rules, 0, 0, 0);
+        let start = slot.env.reset(0);
+        (slot, start, Embedding::new(&[5, 5, 0]).unwrap())
+    }
+
+    fn begin(slot: &mut Slot, rules: FollowRules, demo: Vec<Embedding>) {
         let features = slot.env.feature_dim();
         let header = EpisodeHeader::default();
-        slot.begin_episode(0, Some((DemoMode::Explore, demo)), RULES, header, features);
+        slot.begin_episode(0, Some((DemoMode::Explore, demo)), rules, header, features);
     }
 
     #[test]
     fn a_start_on_the_demonstrations_last_state_explores_from_the_first_step() {
-        // No warm-up: every episode starts on the map's start cell.
-        let env = envs::make_env("key-door-treasure", None, Some(0)).unwrap();
-        let mut slot = Slot::new(env, ChaCha8Rng::seed_from_u64(0), RULES, 0, 0, 0);
-        let start = slot.env.reset(0);
-        let elsewhere = Embedding::new(&[5, 5, 0]).unwrap();
-        begin(&mut slot, vec![elsewhere, start]);
+        let (mut slot, start, elsewhere) = slot_at_start(RULES);
+        begin(&mut slot, RULES, vec![elsewhere, start]);
         assert_eq!(slot.mode, Mode::Random);
-        begin(&mut slot, vec![start, elsewhere]);
+        begin(&mut slot, RULES, vec![start, elsewhere]);
         assert_eq!(slot.mode, Mode::Policy);
     }
 
     #[test]
     fn with_the_policy_acting_after_the_demonstration_a_start_on_its_end_stays_the_policys() {
-        let env = envs::make_env("key-door-treasure", None, Some(0)).unwrap();
         let rules = FollowRules {
-            after_demo: AfterDemo::Policy,
+            after_demo: experiment::config::AfterDemo::Policy,
             ..RULES
         };
-        let mut slot = Slot::new(env, ChaCha8Rng::seed_from_u64(0), rules, 0, 0, 0);
-        let start = slot.env.reset(0);
-        let elsewhere = Embedding::new(&[5, 5, 0]).unwrap();
-        let features = slot.env.feature_dim();
-        let demo = Some((DemoMode::Explore, vec![elsewhere, start]));
-        slot.begin_episode(0, demo, rules, EpisodeHeader::default(), features);
+        let (mut slot, start, elsewhere) = slot_at_start(rules);
+        begin(&mut slot, rules, vec![elsewhere, start]);
         assert!(slot.follower.is_complete());
         assert_eq!(slot.mode, Mode::Policy);
     }

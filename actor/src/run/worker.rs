@@ -7,7 +7,7 @@
 //! [`Actor::stop`]; a round is `rollout_len` calls of [`Actor::step`].
 
 use super::error::ActorError;
-use super::follower::{AfterDemo, FollowRules};
+use super::follower::FollowRules;
 use super::inputs::{BatchInputs, draw_action};
 use super::link::{BufferLink, DemoReply, Flow};
 use super::outbox::{Outbox, RESEND_AFTER};
@@ -317,7 +317,7 @@ impl<'a> Actor<'a> {
                 seg.rewards.push(reward);
                 // Random actions after a completed demonstration are not the policy's: its
                 // segment ends there. A policy that acts on is trained on to the episode's end.
-                let hands_over = followed.completed && self.rules.after_demo == AfterDemo::Random;
+                let hands_over = followed.completed && slot.follower.hands_over_to_random_actions();
                 seg.dones.push(transition.done || hands_over);
                 slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
                 slot.reset_next = false;
