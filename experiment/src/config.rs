@@ -186,6 +186,11 @@ pub struct ActorsConfig {
     pub count: usize,
     /// Envs one actor process steps in lockstep, with one batched forward pass per step.
     pub envs: usize,
+    /// How many of an actor's envs (the first ones) send their rollout segments to the
+    /// learner; unset, all of them. The others act by the same weights and feed only the
+    /// buffer (Alg. 2): where the learner sets the pace, they buy exploration for the
+    /// actors' spare CPU without adding policy lag.
+    pub trained_envs: Option<usize>,
     /// T: steps per env in one rollout segment.
     pub rollout_len: usize,
     /// Async mode: how many rounds an actor may run ahead of what the learner has trained
@@ -197,11 +202,19 @@ pub struct ActorsConfig {
     pub outbox_episodes: usize,
 }
 
+impl ActorsConfig {
+    /// The envs per actor whose segments the learner trains on.
+    pub fn trained_envs(&self) -> usize {
+        self.trained_envs.unwrap_or(self.envs)
+    }
+}
+
 impl Default for ActorsConfig {
     fn default() -> Self {
         Self {
             count: 2,
             envs: 16,
+            trained_envs: None,
             rollout_len: 32,
             max_rounds_ahead: 1,
             outbox_episodes: 1024,

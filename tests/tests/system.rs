@@ -86,6 +86,45 @@ fn the_system_trains_and_stops_cleanly() {
     );
 }
 
+#[test]
+fn envs_beyond_the_trained_ones_feed_the_buffer_alone() {
+    let run = unique_run("wide");
+    let dir = scratch_dir(&run).join("run");
+    let extra = [
+        "--steps",
+        "20000",
+        "--set",
+        "actors.envs=8",
+        "--set",
+        "actors.trained_envs=2",
+    ];
+    let summary = dtsil_run(&run, &dir, &extra);
+    let env_steps = summary["env_steps"].as_u64().unwrap();
+    // Every env of both actors sent episodes to the buffer.
+    let episodes = dump(&dir, usize::MAX);
+    for actor in 0..2 {
+        for env in 0..8 {
+            assert!(
+                episodes
+                    .iter()
+                    .any(|e| e["header"]["actor"] == actor && e["header"]["env"] == env),
+                "no episode of actor {actor}'s env {env}"
+            );
+        }
+    }
+    // The learner trained on two envs in eight: at most a quarter of the steps acted (give
+    // or take the rounds in flight at the stop), where all eight would give nearly all.
+    let lines = metrics(&dir);
+    assert!(lines.len() >= 3, "{} updates", lines.len());
+    let trained: u64 = lines.iter().map(|l| l.steps_trained).sum();
+    assert!(
+        trained * 10 <= env_steps * 3,
+        "{trained} steps trained on of {env_steps} acted"
+    );
+    assert!(no_process_of(&run));
+    assert!(leftover_ipc_files(&run).is_empty());
+}
+
 /// A 20,000-step run of a baseline `algo`, checked to have asked for no demonstration and
 /// trained on no SL batch; its run id, folder and metrics lines.
 fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Metrics>) {

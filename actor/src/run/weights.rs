@@ -9,12 +9,12 @@ use std::time::{Duration, Instant};
 
 /// Async mode's bounded staleness: before round `next_round`, the weights must have seen
 /// the updates that all rounds up to `next_round − max_rounds_ahead` of every actor feed
-/// (`batch_segments` segments per update, `envs` per round and actor). `None` when no wait
+/// (`batch_segments` segments per update, `trained_envs` per round and actor). `None` when no wait
 /// is needed yet.
 pub fn staleness_bound(config: &ExperimentConfig, next_round: u64) -> Option<u64> {
     let ahead = config.actors.max_rounds_ahead as u64;
     let rounds = next_round.checked_sub(ahead)?;
-    let segments = rounds * (config.actors.count * config.actors.envs) as u64;
+    let segments = rounds * (config.actors.count * config.actors.trained_envs()) as u64;
     let updates = segments / config.ppo.batch_segments as u64;
     (updates > 0).then_some(updates)
 }
@@ -74,5 +74,13 @@ mod tests {
         assert_eq!(staleness_bound(&config, 10), Some(8));
         config.actors.count = 1;
         assert_eq!(staleness_bound(&config, 10), Some(4));
+        // Only the trained envs' segments feed updates: a quarter of them, a quarter of the
+        // updates per round.
+        config.actors.count = 2;
+        config.actors.envs = 64;
+        config.actors.trained_envs = Some(16);
+        assert_eq!(staleness_bound(&config, 10), Some(8));
+        config.actors.trained_envs = Some(4);
+        assert_eq!(staleness_bound(&config, 10), Some(2));
     }
 }

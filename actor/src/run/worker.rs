@@ -90,6 +90,8 @@ pub struct Actor<'a> {
     inputs: BatchInputs,
     rules: FollowRules,
     imitates: bool,
+    /// The first `trained_envs` envs' segments go to the learner; the rest feed the buffer.
+    trained_envs: usize,
     feature_dim: usize,
     action_space: ActionSpace,
     round: u64,
@@ -220,6 +222,7 @@ impl<'a> Actor<'a> {
             slots,
             rules,
             imitates: config.run.algo.imitates(),
+            trained_envs: config.actors.trained_envs(),
             feature_dim,
             action_space,
             round: 0,
@@ -366,7 +369,7 @@ impl<'a> Actor<'a> {
         // acted (before any newer ones are picked up).
         self.inputs
             .forward(&self.policy.inference, &mut self.slots, self.feature_dim);
-        let mut segments = Vec::with_capacity(self.slots.len());
+        let mut segments = Vec::with_capacity(self.trained_envs);
         for (i, slot) in self.slots.iter_mut().enumerate() {
             let last_done = slot.segment.dones.last().copied().unwrap_or(true);
             slot.segment.bootstrap_value = if last_done || slot.mode == Mode::Random {
@@ -374,7 +377,10 @@ impl<'a> Actor<'a> {
             } else {
                 self.inputs.out.values[i]
             };
-            segments.push(slot.next_segment(i as u32));
+            let segment = slot.next_segment(i as u32);
+            if i < self.trained_envs {
+                segments.push(segment);
+            }
         }
         if self.config.run.sync {
             // Every episode of this round must be in the buffer before the learner commits

@@ -190,6 +190,20 @@ mod tests {
     }
 
     #[test]
+    fn every_env_is_trained_on_unless_fewer_are_named() {
+        let c = ExperimentConfig::parse("[actors]\nenvs = 64\n").unwrap();
+        assert_eq!(c.actors.trained_envs(), 64);
+        let c = ExperimentConfig::parse("[actors]\nenvs = 64\ntrained_envs = 16\n").unwrap();
+        assert_eq!(c.actors.trained_envs(), 16);
+        for n in [0, 65] {
+            let e = ExperimentConfig::parse(&format!("[actors]\nenvs = 64\ntrained_envs = {n}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("actors.trained_envs") && e.contains("64"), "{e}");
+        }
+    }
+
+    #[test]
     fn out_of_range_values_name_the_key() {
         let e = ExperimentConfig::parse("[dtsil]\ndelta_t = 20\n")
             .unwrap_err()

@@ -34,6 +34,14 @@ impl ExperimentConfig {
                 protocol::ipc::MAX_ACTORS
             ));
         }
+        if let Some(n) = self.actors.trained_envs
+            && !(1..=self.actors.envs).contains(&n)
+        {
+            return Err(format!(
+                "actors.trained_envs = {n} is out of range: use 1 to actors.envs = {}, or leave it out to train on every env",
+                self.actors.envs
+            ));
+        }
         if self.cluster.user.is_some() != self.cluster.password_file.is_some() {
             return Err(
                 "cluster.user and cluster.password_file go together: set both or neither".into(),
