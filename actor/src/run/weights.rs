@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 /// Async mode's bounded staleness: before round `next_round`, the weights must have seen
 /// the updates that all rounds up to `next_round − max_rounds_ahead` of every actor feed
-/// (`batch_segments` segments per update, `trained_envs` per round and actor). `None` when no wait
-/// is needed yet.
+/// (`batch_segments` segments per update, `trained_envs` per round and actor). `None` when
+/// no wait is needed yet.
 pub fn staleness_bound(config: &ExperimentConfig, next_round: u64) -> Option<u64> {
     let ahead = config.actors.max_rounds_ahead as u64;
     let rounds = next_round.checked_sub(ahead)?;

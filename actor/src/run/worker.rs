@@ -293,7 +293,9 @@ impl<'a> Actor<'a> {
             self.env_steps += 1;
             slot.record_step(action, transition.reward, transition.embedding);
             if slot.mode == Mode::Policy {
-                let chunk = slot.chunk_index();
+                // Only a trained env's segment is kept (and its chunks numbered).
+                let trained = i < self.trained_envs;
+                let chunk = if trained { slot.chunk_index() } else { 0 };
                 let followed = slot
                     .follower
                     .observe(&transition.embedding, transition.reward);
@@ -304,24 +306,26 @@ impl<'a> Actor<'a> {
                     self.rules.shaping.apply(transition.reward)
                 };
                 let hidden = slot.h.len();
-                let seg = &mut slot.segment;
-                // x holds the features of e_t, the state this action was taken in.
-                seg.features
-                    .extend_from_slice(&self.inputs.x[i * feature_dim..(i + 1) * feature_dim]);
-                seg.embeddings.push(embedding);
-                if self.inputs.observation_len > 0 {
-                    seg.frames.push(self.inputs.observation(i));
-                }
-                seg.chunk.push(chunk);
-                seg.reset.push(slot.reset_next);
-                seg.actions.push(action);
-                seg.log_probs.push(log_prob);
-                seg.values.push(out.values[i]);
-                seg.rewards.push(reward);
                 // Random actions after a completed demonstration are not the policy's: its
                 // segment ends there. A policy that acts on is trained on to the episode's end.
                 let hands_over = followed.completed && slot.follower.hands_over_to_random_actions();
-                seg.dones.push(transition.done || hands_over);
+                if trained {
+                    let seg = &mut slot.segment;
+                    // x holds the features of e_t, the state this action was taken in.
+                    seg.features
+                        .extend_from_slice(&self.inputs.x[i * feature_dim..(i + 1) * feature_dim]);
+                    seg.embeddings.push(embedding);
+                    if self.inputs.observation_len > 0 {
+                        seg.frames.push(self.inputs.observation(i));
+                    }
+                    seg.chunk.push(chunk);
+                    seg.reset.push(slot.reset_next);
+                    seg.actions.push(action);
+                    seg.log_probs.push(log_prob);
+                    seg.values.push(out.values[i]);
+                    seg.rewards.push(reward);
+                    seg.dones.push(transition.done || hands_over);
+                }
                 slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
                 slot.reset_next = false;
                 if hands_over {
