@@ -373,18 +373,16 @@ impl<'a> Actor<'a> {
         // acted (before any newer ones are picked up).
         self.inputs
             .forward(&self.policy.inference, &mut self.slots, self.feature_dim);
+        // The other envs' segments stay empty (`step` keeps none): nothing to send or start.
         let mut segments = Vec::with_capacity(self.trained_envs);
-        for (i, slot) in self.slots.iter_mut().enumerate() {
+        for (i, slot) in self.slots.iter_mut().enumerate().take(self.trained_envs) {
             let last_done = slot.segment.dones.last().copied().unwrap_or(true);
             slot.segment.bootstrap_value = if last_done || slot.mode == Mode::Random {
                 0.0
             } else {
                 self.inputs.out.values[i]
             };
-            let segment = slot.next_segment(i as u32);
-            if i < self.trained_envs {
-                segments.push(segment);
-            }
+            segments.push(slot.next_segment(i as u32));
         }
         if self.config.run.sync {
             // Every episode of this round must be in the buffer before the learner commits
