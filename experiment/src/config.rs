@@ -242,6 +242,24 @@ pub struct DtsilConfig {
     pub reward_shaping: RewardShaping,
     /// Who acts once the demonstration's last state has been visited.
     pub after_demo: AfterDemo,
+    /// Which j of Eq. 1 u advances to when several of the next Δt embeddings match.
+    pub demo_match: DemoMatch,
+}
+
+/// Eq. 1 has u ← u + j for a j with e^g_{u+j} = e_{t+1}, 1 ≤ j ≤ Δt, and leaves open which
+/// when several match: a demonstration that bumps into a wall or steps back and forth holds
+/// the same embedding at several of the next Δt places.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DemoMatch {
+    /// The largest j, as the authors' published code takes it: the agent that stands where
+    /// the demonstration comes back to within Δt steps is past the loop, and earns r^im
+    /// again only by going on, so following a demonstration cuts its short loops out.
+    #[default]
+    Farthest,
+    /// The smallest j: u stops at the loop's first visit, and the agent earns r^im for each
+    /// step of the loop it walks again.
+    Nearest,
 }
 
 /// Who acts between a completed demonstration and the episode's end.
@@ -291,6 +309,7 @@ impl Default for DtsilConfig {
             sl_batch: 32,
             reward_shaping: RewardShaping::Clip2,
             after_demo: AfterDemo::Random,
+            demo_match: DemoMatch::Farthest,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Following a demonstration (§3.4, §4.1): the imitation reward of Eq. 1, the soft-order
 //! index u, and the chunks of m + 1 embeddings the policy sees.
 
-pub use experiment::config::{AfterDemo, RewardShaping};
+pub use experiment::config::{AfterDemo, DemoMatch, RewardShaping};
 use protocol::Embedding;
 
 /// The constants of Eq. 1 and §4.1.
@@ -16,6 +16,8 @@ pub struct FollowRules {
     pub shaping: RewardShaping,
     /// Who acts once the demonstration is complete.
     pub after_demo: AfterDemo,
+    /// Which of several matches within Δt u advances to.
+    pub demo_match: DemoMatch,
 }
 
 /// What one step did to the follower.
@@ -61,8 +63,9 @@ impl DemoFollower {
     }
 
     /// Eq. 1: r^DTSIL_t = f(r_t) + r^im if e_{t+1} = e^g_{u+j} for some 1 ≤ j ≤ Δt (then
-    /// u ← u + j), else 0. Then §4.1's chunking: once u is within the last Δt + 1
-    /// positions of the current chunk, the next chunk starts at u.
+    /// u ← u + j, the largest such j or the smallest, as [`DemoMatch`] says), else 0. Then
+    /// §4.1's chunking: once u is within the last Δt + 1 positions of the current chunk,
+    /// the next chunk starts at u.
     ///
     /// An agent whose episode started off the demonstration joins it at the first of its
     /// states it reaches, wherever that is in the demonstration: the warm-up scatters the
@@ -88,7 +91,12 @@ impl DemoFollower {
             join_index(&self.demo, next)
         } else {
             let u = self.u as usize;
-            (u + 1..=u + self.rules.delta_t).find(|&i| self.demo.get(i) == Some(next))
+            let mut ahead = u + 1..=u + self.rules.delta_t;
+            let matches = |i: &usize| self.demo.get(*i) == Some(next);
+            match self.rules.demo_match {
+                DemoMatch::Farthest => ahead.rev().find(matches),
+                DemoMatch::Nearest => ahead.find(matches),
+            }
         };
         if let Some(u) = reached {
             self.u = u as isize;
@@ -156,6 +164,7 @@ mod tests {
             imitation_reward: 0.1,
             shaping: RewardShaping::Clip2,
             after_demo: AfterDemo::Random,
+            demo_match: DemoMatch::Nearest,
         }
     }
 
@@ -181,6 +190,43 @@ mod tests {
         assert_eq!(f.success_ratio(), 1.0);
         // After completion nothing is rewarded.
         assert_eq!(f.observe(&e(7), 1.0).reward, 0.0);
+    }
+
+    #[test]
+    fn the_farthest_match_cuts_a_loop_the_nearest_rewards_walking_again() {
+        // The demonstration steps 1 → 2 → back to 1 before it goes on to 4.
+        let demo: Vec<_> = [0, 1, 2, 1, 4, 5].into_iter().map(e).collect();
+        let walk = [1, 2, 1, 4, 5];
+        let rewarded = |demo_match| {
+            let rules = FollowRules {
+                demo_match,
+                ..rules(4, 10)
+            };
+            let mut f = DemoFollower::new(demo.clone(), &e(0), rules);
+            let rewards: Vec<bool> = walk
+                .iter()
+                .map(|&x| f.observe(&e(x), 0.0).reward > 0.0)
+                .collect();
+            (rewards, f.is_complete())
+        };
+        // Farthest: reaching 1 is being at e_3, past the loop; walking the loop earns nothing.
+        assert_eq!(
+            rewarded(DemoMatch::Farthest),
+            (vec![true, false, false, true, true], true)
+        );
+        // Nearest: every step of the loop earns r^im.
+        assert_eq!(
+            rewarded(DemoMatch::Nearest),
+            (vec![true, true, true, true, true], true)
+        );
+        // Skipping the loop completes the demonstration either way.
+        let mut f = DemoFollower::new(demo.clone(), &e(0), rules(4, 10));
+        assert!(
+            [1, 4, 5]
+                .iter()
+                .all(|&x| f.observe(&e(x), 0.0).reward > 0.0)
+                && f.is_complete()
+        );
     }
 
     #[test]

@@ -200,6 +200,7 @@ mod tests {
         imitation_reward: 0.1,
         shaping: experiment::config::RewardShaping::Clip2,
         after_demo: experiment::config::AfterDemo::Random,
+        demo_match: experiment::config::DemoMatch::Farthest,
     };
 
     /// A slot on Key-Door-Treasure without warm-up, so every episode starts on the map's

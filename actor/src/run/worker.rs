@@ -137,6 +137,7 @@ impl<'a> Actor<'a> {
             imitation_reward: config.dtsil.imitation_reward,
             shaping: config.dtsil.reward_shaping,
             after_demo: config.dtsil.after_demo,
+            demo_match: config.dtsil.demo_match,
         };
 
         let k = config.actors.envs;

@@ -190,6 +190,21 @@ mod tests {
     }
 
     #[test]
+    fn eq1_takes_the_farthest_match_unless_the_nearest_is_named() {
+        use crate::config::DemoMatch;
+        assert_eq!(
+            ExperimentConfig::parse("").unwrap().dtsil.demo_match,
+            DemoMatch::Farthest
+        );
+        let c = ExperimentConfig::parse("[dtsil]\ndemo_match = \"nearest\"\n").unwrap();
+        assert_eq!(c.dtsil.demo_match, DemoMatch::Nearest);
+        let e = ExperimentConfig::parse("[dtsil]\ndemo_match = \"first\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("first") && e.contains("farthest"), "{e}");
+    }
+
+    #[test]
     fn every_env_is_trained_on_unless_fewer_are_named() {
         let c = ExperimentConfig::parse("[actors]\nenvs = 64\n").unwrap();
         assert_eq!(c.actors.trained_envs(), 64);
