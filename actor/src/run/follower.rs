@@ -220,13 +220,19 @@ mod tests {
             (vec![true, true, true, true, true], true)
         );
         // Skipping the loop completes the demonstration either way.
-        let mut f = DemoFollower::new(demo.clone(), &e(0), rules(4, 10));
-        assert!(
-            [1, 4, 5]
-                .iter()
-                .all(|&x| f.observe(&e(x), 0.0).reward > 0.0)
-                && f.is_complete()
-        );
+        for demo_match in [DemoMatch::Farthest, DemoMatch::Nearest] {
+            let rules = FollowRules {
+                demo_match,
+                ..rules(4, 10)
+            };
+            let mut f = DemoFollower::new(demo.clone(), &e(0), rules);
+            let rewarded = [1, 4, 5].map(|x| f.observe(&e(x), 0.0).reward > 0.0);
+            assert_eq!(
+                (rewarded, f.is_complete()),
+                ([true; 3], true),
+                "{demo_match:?}"
+            );
+        }
     }
 
     #[test]
