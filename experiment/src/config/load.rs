@@ -174,34 +174,46 @@ mod tests {
         assert!(seen >= 2);
     }
 
+    /// A `[dtsil]` choice key: `default` when unset, `named` when its value is written, and
+    /// an unknown value a one-line error naming the value and the choices (`listed`).
+    fn check_dtsil_choice<T: PartialEq + std::fmt::Debug>(
+        key: &str,
+        get: fn(&ExperimentConfig) -> T,
+        default: T,
+        (value, named): (&str, T),
+        (unknown, listed): (&str, &str),
+    ) {
+        assert_eq!(get(&ExperimentConfig::parse("").unwrap()), default);
+        let c = ExperimentConfig::parse(&format!("[dtsil]\n{key} = \"{value}\"\n")).unwrap();
+        assert_eq!(get(&c), named);
+        let e = ExperimentConfig::parse(&format!("[dtsil]\n{key} = \"{unknown}\"\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(unknown) && e.contains(listed), "{e}");
+    }
+
     #[test]
     fn who_acts_after_the_demonstration_is_random_unless_the_policy_is_named() {
         use crate::config::AfterDemo;
-        assert_eq!(
-            ExperimentConfig::parse("").unwrap().dtsil.after_demo,
-            AfterDemo::Random
+        check_dtsil_choice(
+            "after_demo",
+            |c| c.dtsil.after_demo,
+            AfterDemo::Random,
+            ("policy", AfterDemo::Policy),
+            ("teleport", "random"),
         );
-        let c = ExperimentConfig::parse("[dtsil]\nafter_demo = \"policy\"\n").unwrap();
-        assert_eq!(c.dtsil.after_demo, AfterDemo::Policy);
-        let e = ExperimentConfig::parse("[dtsil]\nafter_demo = \"teleport\"\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("teleport") && e.contains("random"), "{e}");
     }
 
     #[test]
     fn eq1_takes_the_farthest_match_unless_the_nearest_is_named() {
         use crate::config::DemoMatch;
-        assert_eq!(
-            ExperimentConfig::parse("").unwrap().dtsil.demo_match,
-            DemoMatch::Farthest
+        check_dtsil_choice(
+            "demo_match",
+            |c| c.dtsil.demo_match,
+            DemoMatch::Farthest,
+            ("nearest", DemoMatch::Nearest),
+            ("first", "farthest"),
         );
-        let c = ExperimentConfig::parse("[dtsil]\ndemo_match = \"nearest\"\n").unwrap();
-        assert_eq!(c.dtsil.demo_match, DemoMatch::Nearest);
-        let e = ExperimentConfig::parse("[dtsil]\ndemo_match = \"first\"\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("first") && e.contains("farthest"), "{e}");
     }
 
     #[test]
