@@ -3,12 +3,19 @@
 # the simulators: the MuJoCo point mazes (on the library deploy/fetch-mujoco.sh puts in
 # .cache/) and Atari Montezuma's Revenge (ALE built by ale-sys with cmake, the ROM from
 # deploy/fetch-atari.sh), envs and the actor's replay, built in a cargo run of their own so
-# that no other crate is built with a simulator.
+# that no other crate is built with a simulator. TensorBoard's reader (PyPI, into .cache/)
+# checks the learner's event files. At the end, nothing the tests made may be left in
+# /dev/shm.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)"
 export MUJOCO_DYNAMIC_LINK_DIR
 deploy/fetch-atari.sh >/dev/null
+DTSIL_TENSORBOARD_PYTHON="$(deploy/fetch-tensorboard.sh)"
+export DTSIL_TENSORBOARD_PYTHON
+shm_before="$(mktemp)"
+trap 'rm -f "$shm_before"' EXIT
+ls /dev/shm | grep '^dtsil_' | sort >"$shm_before" || true
 simulators=(-p envs -p actor --features actor/mujoco,actor/atari)
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets -- -D warnings
@@ -18,3 +25,14 @@ cargo clippy "${simulators[@]}" --all-targets -- -D warnings
 cargo build --workspace --bins --tests
 cargo test --workspace
 cargo test "${simulators[@]}"
+# The maps against their shared definitions, where those lie beside the repository.
+if [[ -d ../shared/envs ]]; then
+    cargo test -p envs --test domains -- --ignored the_embedded_maps_equal_the_shared_definitions
+else
+    echo "skipped: the_embedded_maps_equal_the_shared_definitions (no ../shared/envs beside the repository)"
+fi
+left="$(ls /dev/shm | grep '^dtsil_' | sort | comm -13 "$shm_before" - || true)"
+if [[ -n "$left" ]]; then
+    echo "error: the tests left these in /dev/shm:" $left >&2
+    exit 1
+fi

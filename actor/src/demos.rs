@@ -10,9 +10,10 @@
 use envs::replay::{ReplayError, replay_observing};
 use envs::{EnvError, EnvFiles, make_env_from};
 use experiment::config::ExperimentConfig;
+use ipc::IpcError;
 use protocol::{
-    DEMO_ACTOR, DemoMode, Episode, EpisodeFrames, EpisodeHeader, FramePacker, IpcError,
-    PackedFrames, RunId, Step,
+    DEMO_ACTOR, DemoMode, Episode, EpisodeFrames, EpisodeHeader, FramePacker, PackedFrames, RunId,
+    Step,
 };
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -149,7 +150,7 @@ const SEND_TIMEOUT: Duration = Duration::from_secs(60);
 /// Sends `episodes` to run `run`'s buffer service and waits until it has taken them all,
 /// so that nothing samples from the buffer before they are in it.
 pub fn send(run: &RunId, demos: &[Replayed]) -> Result<(), DemoError> {
-    let endpoint = protocol::Endpoint::join(run, "demos")?;
+    let endpoint = ipc::Endpoint::join(run, "demos")?;
     let mut sender = endpoint.episode_sender()?;
     let mut frames_sender = None;
     for Replayed { episode, frames } in demos {

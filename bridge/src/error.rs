@@ -1,6 +1,6 @@
 //! Why a bridge stopped.
 
-use protocol::ipc::IpcError;
+use ipc::IpcError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {

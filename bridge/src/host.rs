@@ -10,8 +10,8 @@
 
 use crate::error::{BridgeError, zenoh_error};
 use crate::{IDLE, Keys, QUERY_TIMEOUT};
+use ipc::{Endpoint, Receiver};
 use protocol::codec;
-use protocol::ipc::{Endpoint, Receiver};
 use protocol::{BufferRequest, BufferResponse};
 use std::collections::HashMap;
 use std::time::{Duration, Instant};

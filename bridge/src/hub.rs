@@ -4,7 +4,7 @@
 
 use crate::error::{BridgeError, zenoh_error};
 use crate::{IDLE, Keys, QUERY_TIMEOUT, RELAY_TIMEOUT};
-use protocol::ipc::{Endpoint, IpcError};
+use ipc::{Endpoint, IpcError};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;

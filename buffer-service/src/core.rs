@@ -242,9 +242,6 @@ impl BufferCore {
                     .collect(),
             ),
             BufferRequest::Entry { embedding } => BufferResponse::Entry(b.detail(embedding)),
-            BufferRequest::VisitCounts { embeddings } => {
-                BufferResponse::VisitCounts(embeddings.iter().map(|e| b.visit_count(e)).collect())
-            }
             BufferRequest::Received { sender } => {
                 BufferResponse::Received(self.received.get(sender).copied().unwrap_or(0))
             }

@@ -5,7 +5,7 @@ use crate::core::BufferCore;
 use crate::persist::{PersistError, Store};
 use envs::Domain;
 use experiment::config::BufferConfig;
-use protocol::ipc::{Endpoint, IpcError};
+use ipc::{Endpoint, IpcError};
 use protocol::{BufferRequest, BufferResponse, Episode, RunId, codec};
 use std::path::Path;
 use std::time::{Duration, Instant};

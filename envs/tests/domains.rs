@@ -430,12 +430,14 @@ fn make_env_reads_map_files_and_names_the_file_of_an_error() {
     assert!(err.to_string().starts_with("cannot read map file"), "{err}");
 }
 
+/// The definitions live beside the repository (`../shared/envs`), not in it: a clone
+/// without them cannot run this, so it is ignored and `deploy/test.sh` runs it where they are
+/// (and says so where they are not).
 #[test]
+#[ignore = "needs ../shared/envs beside the repository; deploy/test.sh runs it where it is"]
 fn the_embedded_maps_equal_the_shared_definitions() {
     let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/envs");
-    if !shared.is_dir() {
-        return;
-    }
+    assert!(shared.is_dir(), "{} is missing", shared.display());
     for (file, embedded) in [
         ("key_door_treasure.txt", key_door_treasure::MAP),
         ("toy_montezuma_map.txt", toy_montezuma::MAP),

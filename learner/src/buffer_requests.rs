@@ -4,8 +4,9 @@
 //! the service is away (killed, restarting) and goes on without its answers until it is back.
 
 use experiment::config::DtsilConfig;
-use protocol::ipc::BufferClient;
-use protocol::{BufferRequest, BufferResponse, IpcError, SlWindow, Stats};
+use ipc::BufferClient;
+use ipc::IpcError;
+use protocol::{BufferRequest, BufferResponse, SlWindow, Stats};
 use std::time::{Duration, Instant};
 
 /// How long a request may take in sync mode (and a commit in either).

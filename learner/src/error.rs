@@ -1,8 +1,8 @@
 //! Why the learner stops with an error; each message is one line naming the problem and,
 //! where there is one, the fix.
 
+use ipc::IpcError;
 use policy::{PolicyConfig, PolicyError};
-use protocol::IpcError;
 use protocol::metrics::MetricsError;
 use std::path::PathBuf;
 
@@ -37,6 +37,8 @@ pub enum LearnerError {
     Ipc(#[from] IpcError),
     #[error(transparent)]
     Metrics(#[from] MetricsError),
+    #[error(transparent)]
+    Tensorboard(#[from] crate::tensorboard::TensorboardError),
     #[error(transparent)]
     Env(#[from] envs::EnvError),
     #[error(transparent)]

@@ -7,15 +7,17 @@ use crate::checkpoint::{self, LearnerState};
 use crate::error::LearnerError;
 use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
+use crate::tensorboard::TensorboardLog;
 use crate::update::{self, Queued, UpdateInputs, UpdateState};
 use envs::{ActionSpace, Domain, make_domain};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
+use ipc::IpcError;
+use ipc::{Endpoint, WeightsPublisher};
 use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
-use protocol::ipc::{Endpoint, WeightsPublisher};
-use protocol::metrics::{Metrics, MetricsLog};
+use protocol::metrics::{Metrics, MetricsLog, read_metrics};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
-use protocol::{IpcError, Rollout, RunId, Weights, codec, framed};
+use protocol::{Rollout, RunId, Weights, codec, framed};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -29,6 +31,8 @@ pub struct Learner<'a> {
     buffer: BufferRequests<'a>,
     weights: WeightsPublisher,
     metrics: MetricsLog,
+    /// The same lines for TensorBoard.
+    tensorboard: TensorboardLog,
     run_dir: PathBuf,
     started: Instant,
     steps_at_start: Option<u64>,
@@ -153,6 +157,9 @@ pub fn run_learner(
         .algo
         .self_imitates()
         .then(|| open_replay(&config, &layout, resume));
+    let metrics_path = run_dir.join(METRICS_FILE);
+    let metrics = MetricsLog::open(&metrics_path)?;
+    let tensorboard = TensorboardLog::open(run_dir, &read_metrics(&metrics_path)?)?;
     let endpoint = Endpoint::join(run, "learner")?;
     let rollouts = endpoint.rollout_receiver()?;
     let mut learner = Learner {
@@ -162,7 +169,8 @@ pub fn run_learner(
         state,
         buffer: BufferRequests::new(endpoint.buffer_client(false)?, config.run.sync),
         weights: endpoint.weights_publisher()?,
-        metrics: MetricsLog::open(&run_dir.join(METRICS_FILE))?,
+        metrics,
+        tensorboard,
         run_dir: run_dir.to_owned(),
         started: Instant::now(),
         steps_at_start: None,
@@ -356,7 +364,7 @@ impl Learner<'_> {
         let start = *self.steps_at_start.get_or_insert(stats.steps);
         let wall = self.started.elapsed().as_secs_f64();
         let sil = report.sil.as_ref();
-        self.metrics.write(&Metrics {
+        let metrics = Metrics {
             updates: self.state.updates,
             env_steps: stats.steps,
             wall_s: wall,
@@ -390,7 +398,9 @@ impl Learner<'_> {
             rollouts_rejected: self.rejected_rollouts,
             buffer_away: self.buffer.away_during_update(),
             update_s: update_started.elapsed().as_secs_f64(),
-        })?;
+        };
+        self.metrics.write(&metrics)?;
+        self.tensorboard.write(&metrics)?;
         if self
             .state
             .updates

@@ -6,6 +6,7 @@
 //!   buffer service, weights out, checkpoints, metrics);
 //! - [`batch`], [`gae`]: segments and buffer windows as the trainer's sequences and targets;
 //! - [`count_bonus`], [`sil`], [`schedule`]: the EXP variants' bonus, PPO+SIL's replay, β;
+//! - [`tensorboard`]: the metrics lines as TensorBoard's event file;
 //! - [`checkpoint`], [`error`], [`allocator`].
 
 pub mod allocator;
@@ -18,4 +19,5 @@ pub mod gae;
 pub mod learner;
 pub mod schedule;
 pub mod sil;
+pub mod tensorboard;
 pub mod update;

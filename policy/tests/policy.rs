@@ -603,26 +603,26 @@ fn sharded_training_is_bit_identical_on_one_core_or_two() {
         );
     }
     assert_eq!(digest_in_child(&[]), reference, "child process");
-    if !taskset_runs("0") {
-        println!("taskset is not available: the one-core and two-core runs are skipped");
-        return;
-    }
+    // The one-core and two-core runs are what this test is for: without taskset (Debian's
+    // util-linux) or two cores it fails rather than pass having checked less.
+    assert!(
+        taskset_runs("0"),
+        "taskset -c 0 does not run: install util-linux for the one-core run"
+    );
     assert_eq!(
         digest_in_child(&["taskset", "-c", "0"]),
         reference,
         "child pinned to core 0"
     );
-    if taskset_runs("0,1") {
-        assert_eq!(
-            digest_in_child(&["taskset", "-c", "0,1"]),
-            reference,
-            "child on cores 0 and 1"
-        );
-    } else {
-        println!(
-            "taskset -c 0,1 fails (fewer than two cores allowed): the two-core run is skipped"
-        );
-    }
+    assert!(
+        taskset_runs("0,1"),
+        "taskset -c 0,1 fails: the two-core run needs two cores allowed to this process (README: 2 or more cores)"
+    );
+    assert_eq!(
+        digest_in_child(&["taskset", "-c", "0,1"]),
+        reference,
+        "child on cores 0 and 1"
+    );
 }
 
 #[test]

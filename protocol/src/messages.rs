@@ -26,8 +26,6 @@ pub enum BufferRequest {
     Top { n: u32 },
     /// One entry with its whole trajectory.
     Entry { embedding: Embedding },
-    /// N(e), the global visit counts, for count-based exploration bonuses.
-    VisitCounts { embeddings: Vec<Embedding> },
     /// How many messages the buffer has taken from episode sender `sender` (accepted or
     /// rejected): a sender flushes by waiting until this reaches what it sent.
     Received { sender: u128 },
@@ -50,7 +48,6 @@ pub enum BufferResponse {
     Top(Vec<EntryInfo>),
     /// `None` when no entry has that embedding.
     Entry(Option<EntryDetail>),
-    VisitCounts(Vec<u64>),
     Received(u64),
     /// Episodes ingested by the commit.
     Committed(u64),

@@ -4,6 +4,9 @@
 use std::fmt;
 use std::str::FromStr;
 
+/// Actor processes a run may have (the shared-memory services are sized for them).
+pub const MAX_ACTORS: usize = 64;
+
 /// The longest run id accepted (the prefix becomes part of shared-memory file names).
 pub const MAX_RUN_ID_LEN: usize = 48;
 

@@ -65,7 +65,7 @@ pub enum SupervisorError {
     },
     /// The supervisor's own connection to the run's shared memory.
     #[error(transparent)]
-    Ipc(#[from] protocol::ipc::IpcError),
+    Ipc(#[from] ipc::IpcError),
     #[error("cannot tell whether {name} still runs: {source}")]
     Wait {
         name: String,

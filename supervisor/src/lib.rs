@@ -19,9 +19,9 @@ pub use error::SupervisorError;
 pub use summary::{End, Summary};
 
 use experiment::config::ExperimentConfig;
+use ipc::Endpoint;
 use members::{Member, Role};
 use progress::{Display, Progress};
-use protocol::ipc::{self, Endpoint};
 use protocol::metrics::MetricsTail;
 use protocol::{BufferRequest, BufferResponse, RunId, run_folder};
 use std::fs;

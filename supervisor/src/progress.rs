@@ -34,10 +34,19 @@ pub(crate) struct Progress {
     pub(crate) metrics_error: Option<String>,
     /// `run.stop_avg_return`, the target the metrics are checked against.
     pub(crate) stop_avg_return: Option<f64>,
-    /// The first metrics line at the target: (updates, env steps). Taken from the learner's
-    /// line of each update rather than from a poll, so a sync run stops at the same update
-    /// whenever the poll happens to land.
-    pub(crate) target: Option<(u64, u64)>,
+    /// The first metrics line at the target. Taken from the learner's line of each update
+    /// rather than from a poll, so a sync run stops at the same update whenever the poll
+    /// happens to land.
+    pub(crate) target: Option<AtTarget>,
+}
+
+/// The metrics line the run's stop at `run.stop_avg_return` was decided on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct AtTarget {
+    pub(crate) updates: u64,
+    pub(crate) env_steps: u64,
+    /// The average that reached the target (the final one, a poll later, may be below it).
+    pub(crate) avg_return_last40: f64,
 }
 
 impl Progress {
@@ -79,8 +88,15 @@ impl Progress {
         };
         for m in lines {
             self.updates = m.updates;
-            if self.target.is_none() && self.at_target(&m) {
-                self.target = Some((m.updates, m.env_steps));
+            if self.target.is_none()
+                && self.at_target(&m)
+                && let Some(avg) = m.avg_return_last40
+            {
+                self.target = Some(AtTarget {
+                    updates: m.updates,
+                    env_steps: m.env_steps,
+                    avg_return_last40: avg,
+                });
             }
             if let Some(best) = m.best_return
                 && self.metrics_best.is_none_or(|(b, _)| best > b)
@@ -238,7 +254,14 @@ mod tests {
         log.write(&line(3, 7.5, 1.0)).unwrap();
         log.write(&line(4, 7.9, 1.0)).unwrap();
         p.read_metrics(&mut tail);
-        assert_eq!(p.target, Some((3, 3_000)));
+        assert_eq!(
+            p.target,
+            Some(AtTarget {
+                updates: 3,
+                env_steps: 3_000,
+                avg_return_last40: 7.5
+            })
+        );
         let mut without = Progress::new(None);
         without.read_metrics(&mut MetricsTail::new(&path));
         assert_eq!(without.target, None);

@@ -4,7 +4,7 @@
 //! has not stopped after a grace period.
 
 use crate::members::{Member, Role};
-use protocol::ipc::Endpoint;
+use ipc::Endpoint;
 use protocol::{BufferRequest, BufferResponse, RunId, Stats};
 use std::time::{Duration, Instant};
 

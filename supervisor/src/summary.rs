@@ -30,7 +30,11 @@ pub struct Summary {
     /// Actor processes.
     pub actors: usize,
     pub algo: &'static str,
+    /// At the end: the buffer's last statistics.
     pub avg_return_last40: Option<f64>,
+    /// The average the stop at `run.stop_avg_return` was decided on (the final one, read a
+    /// poll later, can be below it); none when the run did not stop at the target.
+    pub avg_return_last40_at_target: Option<f64>,
     pub best_return: Option<f64>,
     /// Entries of the buffer (Alg. 2's distinct embeddings).
     pub distinct_embeddings: Option<u64>,
@@ -86,6 +90,7 @@ impl Summary {
             actors: plan.config.actors.count,
             algo: plan.config.run.algo.name(),
             avg_return_last40: stats.and_then(|s| s.avg_return_last40),
+            avg_return_last40_at_target: p.target.map(|t| t.avg_return_last40),
             best_return,
             distinct_embeddings: stats.map(|s| s.entries),
             ended_by: end,
@@ -104,10 +109,10 @@ impl Summary {
             rooms_found: stats.and_then(|s| s.rooms),
             seed: plan.config.run.seed,
             steps_to_best,
-            steps_to_target: p.target.map(|(_, steps)| steps),
+            steps_to_target: p.target.map(|t| t.env_steps),
             sync: plan.config.run.sync,
             updates: p.updates,
-            updates_to_target: p.target.map(|(updates, _)| updates),
+            updates_to_target: p.target.map(|t| t.updates),
             wall_s: p.wall_s,
             wall_s_to_best,
         }
@@ -199,6 +204,7 @@ mod tests {
             actors: 2,
             algo: "dtsil",
             avg_return_last40: None,
+            avg_return_last40_at_target: None,
             best_return: Some(8.0),
             distinct_embeddings: Some(40),
             ended_by: End::Interrupted,
@@ -234,6 +240,7 @@ mod tests {
                 "actors",
                 "algo",
                 "avg_return_last40",
+                "avg_return_last40_at_target",
                 "best_return",
                 "distinct_embeddings",
                 "ended_by",

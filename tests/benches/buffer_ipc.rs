@@ -8,8 +8,8 @@
 
 use experiment::config::ExperimentConfig;
 use integration_tests::*;
+use ipc::{BufferClient, Endpoint};
 use policy::Trainer;
-use protocol::ipc::{BufferClient, Endpoint};
 use protocol::{BufferRequest, BufferResponse, RunId, Stats, Weights};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};

@@ -148,6 +148,28 @@ pub fn pid_matching(pattern: &str) -> Option<u32> {
         .and_then(|l| l.trim().parse().ok())
 }
 
+/// The pid of the process playing `role` in `run`, if one runs now.
+pub fn pid_of(run: &str, role: &str) -> Option<u32> {
+    let pattern = match role {
+        "buffer" => format!("dtsil-buffer serve --run {run} "),
+        "learner" => format!("dtsil-learner --run {run} "),
+        actor => {
+            let id = actor.trim_start_matches("actor-");
+            format!("dtsil-actor run --run {run} .*--actor-id {id} ")
+        }
+    };
+    pid_matching(&pattern)
+}
+
+/// Updates the learner's metrics show so far (0 before the first).
+pub fn updates_so_far(dir: &Path) -> u64 {
+    // The file may not exist yet, and its last line may be half-written.
+    protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE))
+        .ok()
+        .and_then(|lines| lines.last().map(|l| l.updates))
+        .unwrap_or(0)
+}
+
 pub fn signal(pid: u32, sig: &str) {
     let status = Command::new("kill")
         .args([sig, &pid.to_string()])

@@ -2,7 +2,7 @@
 //! their own; restarts after kill -9; garbage on its services.
 
 use integration_tests::*;
-use protocol::ipc::Endpoint;
+use ipc::Endpoint;
 use protocol::{Action, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, Step, codec};
 use serde_json::Value;
 use std::fs;

@@ -15,28 +15,6 @@ const KILLS: usize = 20;
 const KILLS_PER_MINUTE: usize = 8;
 const ROLES: [&str; 4] = ["buffer", "learner", "actor-0", "actor-1"];
 
-/// The pid of the process playing `role` in `run`, if one runs now.
-fn pid_of(run: &str, role: &str) -> Option<u32> {
-    let pattern = match role {
-        "buffer" => format!("dtsil-buffer serve --run {run} "),
-        "learner" => format!("dtsil-learner --run {run} "),
-        actor => {
-            let id = actor.trim_start_matches("actor-");
-            format!("dtsil-actor run --run {run} .*--actor-id {id} ")
-        }
-    };
-    pid_matching(&pattern)
-}
-
-/// Updates the learner's metrics show so far (0 before the first).
-fn updates_so_far(dir: &Path) -> u64 {
-    // The file may not exist yet, and its last line may be half-written.
-    protocol::metrics::read_metrics(&dir.join(protocol::run_folder::METRICS_FILE))
-        .ok()
-        .and_then(|lines| lines.last().map(|l| l.updates))
-        .unwrap_or(0)
-}
-
 /// The numbers the log lines of `log` carry after `marker`, one per matching line.
 fn numbers_after(log: &Path, marker: &str) -> Vec<String> {
     fs::read_to_string(log)

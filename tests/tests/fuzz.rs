@@ -310,9 +310,6 @@ fn ipc_buffer_requests_and_answers() {
         BufferRequest::Entry {
             embedding: e(&[1, 2, 3]),
         },
-        BufferRequest::VisitCounts {
-            embeddings: vec![e(&[1, 2]), e(&[3, 4])],
-        },
         BufferRequest::Received { sender: 77 },
         BufferRequest::Commit { round: 5 },
         BufferRequest::Ledger {
@@ -359,7 +356,6 @@ fn ipc_buffer_requests_and_answers() {
             start: ep.start,
             steps: ep.steps.clone(),
         })),
-        BufferResponse::VisitCounts(vec![1, 2, 3]),
         BufferResponse::Received(9),
         BufferResponse::Committed(4),
         BufferResponse::Ledger(ActorLedger {

@@ -296,6 +296,35 @@ fn sync_mode_repeats_the_run_episode_for_episode() {
     assert!(leftover_ipc_files(&first).is_empty() && leftover_ipc_files(&second).is_empty());
 }
 
+/// Env steps by which the shipped config's sync run of seed 2 must reach its target: the
+/// slowest of the five sync seeds measured (docs/results.md, Key-Door-Treasure) took
+/// 259,654; the bound leaves half as much again.
+const SHIPPED_CONFIG_BOUND: u64 = 390_000;
+
+/// The shipped config as a user runs it: its warm-up's random starts, its own budget and
+/// target, on one seed whose target came at the median of the measured seeds. Sync, so the
+/// run is the same on every try.
+#[test]
+fn the_shipped_config_learns_to_its_target() {
+    let run = unique_run("shipped");
+    let dir = scratch_dir(&run).join("run");
+    let mut args = kdt_args(&run, &dir);
+    let budget = SHIPPED_CONFIG_BOUND.to_string();
+    args.extend(["--sync", "--seed", "2", "--steps", &budget].map(String::from));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let summary = train(&refs, &dir);
+    assert_eq!(summary["ended_by"], "target return", "{summary}");
+    assert_eq!(summary["best_return"], 8.0, "{summary}");
+    assert!(
+        summary["avg_return_last40_at_target"].as_f64().unwrap() >= 7.5,
+        "{summary}"
+    );
+    assert!(
+        summary["steps_to_target"].as_u64().unwrap() <= SHIPPED_CONFIG_BOUND,
+        "{summary}"
+    );
+}
+
 #[test]
 fn bad_input_is_a_one_line_error() {
     let run = unique_run("bad");

@@ -47,6 +47,8 @@ pub enum Error {
         path: PathBuf,
         source: serde_json::Error,
     },
+    #[error("{}: {message}", path.display())]
+    Manifest { path: PathBuf, message: String },
     #[error("cannot create {}: {source}", path.display())]
     CreateDir {
         path: PathBuf,

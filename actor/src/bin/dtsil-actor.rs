@@ -24,7 +24,7 @@ enum Command {
     /// Run a list of actions from a seeded reset and print every step and the return.
     Replay(ReplayArgs),
     /// Act in a training run: step envs, follow demonstrations, send episodes and rollouts.
-    Run(RunArgs),
+    Run(ActArgs),
     /// Replay the user's demonstrations (a JSON array of {"actions": [...], "seed"?,
     /// "noops"?, "start"?}) in the run's env and send them to its buffer service
     /// (`dtsil-run --demos` does this before training starts).
@@ -33,15 +33,9 @@ enum Command {
 
 #[derive(Args)]
 struct DemosArgs {
-    /// Run id (the iceoryx2 prefix of the run's services).
-    #[arg(long)]
-    run: protocol::RunId,
-    /// Experiment config (TOML): the env to replay in.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override one config value, e.g. `--set env.warmup=0` (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    overrides: Vec<String>,
+    /// The run, and the config whose env the demonstrations are replayed in.
+    #[command(flatten)]
+    run: experiment::cli::RunArgs,
     /// Replay and report the demonstrations without sending them (what dtsil-run does
     /// before it starts any process).
     #[arg(long)]
@@ -51,16 +45,9 @@ struct DemosArgs {
 }
 
 #[derive(Args)]
-struct RunArgs {
-    /// Run id (the iceoryx2 prefix of the run's services).
-    #[arg(long)]
-    run: protocol::RunId,
-    /// Experiment config (TOML).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override a config value, e.g. --set actors.envs=8 (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    overrides: Vec<String>,
+struct ActArgs {
+    #[command(flatten)]
+    run: experiment::cli::RunArgs,
     /// This actor's number, 0 … actors.count − 1 (it seeds the actor's envs).
     #[arg(long, default_value_t = 0)]
     actor_id: u32,
@@ -197,13 +184,11 @@ fn command_line_error(e: clap::Error) -> ExitCode {
     ExitCode::from(2)
 }
 
-fn run_command(args: RunArgs) -> Result<(), String> {
+fn run_command(args: ActArgs) -> Result<(), String> {
     experiment::report::init_logging();
-    let config =
-        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)
-            .map_err(|e| e.to_string())?;
+    let config = args.run.config.load().map_err(|e| e.to_string())?;
     actor::run::run_actor(
-        &args.run,
+        &args.run.run,
         &config,
         args.actor_id,
         &args.host,
@@ -214,13 +199,11 @@ fn run_command(args: RunArgs) -> Result<(), String> {
 
 fn demos_command(args: DemosArgs) -> Result<(), String> {
     experiment::report::init_logging();
-    let config =
-        experiment::config::ExperimentConfig::load_with(args.config.as_deref(), &args.overrides)
-            .map_err(|e| e.to_string())?;
+    let config = args.run.config.load().map_err(|e| e.to_string())?;
     let demos = actor::demos::read(&args.file).map_err(|e| e.to_string())?;
     let episodes = actor::demos::replay_all(&config, &demos).map_err(|e| e.to_string())?;
     if !args.check {
-        actor::demos::send(&args.run, &episodes).map_err(|e| e.to_string())?;
+        actor::demos::send(&args.run.run, &episodes).map_err(|e| e.to_string())?;
     }
     for (i, actor::demos::Replayed { episode, .. }) in episodes.iter().enumerate() {
         let total: f64 = episode.steps.iter().map(|s| f64::from(s.reward)).sum();
@@ -339,4 +322,13 @@ fn write_table(
         writeln!(out, "{}", render::TEXT_LEGEND)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

@@ -1,7 +1,7 @@
 //! Why an actor stops with an error; each message is one line naming the problem and, where
 //! there is one, the fix.
 
-use protocol::IpcError;
+use ipc::IpcError;
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -164,7 +164,8 @@ mod tests {
             imitation_reward: 0.1,
             shaping: RewardShaping::Clip2,
             after_demo: AfterDemo::Random,
-            demo_match: DemoMatch::Nearest,
+            // The default; the test of the loop below runs both, where they differ.
+            demo_match: DemoMatch::default(),
         }
     }
 

@@ -9,8 +9,9 @@
 
 use super::error::ActorError;
 use super::outbox::Outbox;
-use protocol::ipc::{BufferClient, Endpoint, EpisodeSender};
-use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, IpcError, codec};
+use ipc::IpcError;
+use ipc::{BufferClient, Endpoint, EpisodeSender};
+use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, codec};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 

@@ -3,8 +3,8 @@
 
 use super::error::ActorError;
 use experiment::config::ExperimentConfig;
+use ipc::{Endpoint, WeightsSubscriber};
 use protocol::Weights;
-use protocol::ipc::{Endpoint, WeightsSubscriber};
 use std::time::{Duration, Instant};
 
 /// Async mode's bounded staleness: before round `next_round`, the weights must have seen

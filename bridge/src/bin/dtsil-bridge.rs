@@ -4,8 +4,8 @@
 use bridge::{Credentials, Keys, Link};
 use clap::{Args, Parser, Subcommand};
 use experiment::report as cli;
+use ipc::Endpoint;
 use protocol::RunId;
-use protocol::ipc::Endpoint;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

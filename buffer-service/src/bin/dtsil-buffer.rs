@@ -5,9 +5,10 @@ use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::core::BufferCore;
 use buffer_service::{jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
+use experiment::cli::{ConfigArgs, RunArgs};
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
-use protocol::ipc::{self, Endpoint, IpcError};
+use ipc::{Endpoint, IpcError};
 use protocol::{Embedding, RunId};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -29,31 +30,12 @@ struct Cli {
     command: Command,
 }
 
-#[derive(clap::Args)]
-struct ConfigArgs {
-    /// Experiment config (TOML); its [buffer] section applies.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Override a config value, e.g. --set buffer.top_fraction=0.02 (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    overrides: Vec<String>,
-}
-
-impl ConfigArgs {
-    fn load(&self) -> Result<ExperimentConfig, experiment::config::ConfigError> {
-        ExperimentConfig::load_with(self.config.as_deref(), &self.overrides)
-    }
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Run the buffer service of a run until Ctrl-C / SIGTERM.
     Serve {
-        /// Run id: the services' prefix (two runs never see each other).
-        #[arg(long)]
-        run: RunId,
         #[command(flatten)]
-        config: ConfigArgs,
+        run: RunArgs,
         /// Where the episode log and snapshots live [default: runs/RUN/buffer].
         #[arg(long)]
         data_dir: Option<PathBuf>,
@@ -117,12 +99,9 @@ fn main() -> ExitCode {
 
 fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
     match command {
-        Command::Serve {
-            run,
-            config,
-            data_dir,
-        } => {
-            let config = config.load()?;
+        Command::Serve { run, data_dir } => {
+            let config = run.config.load()?;
+            let run = run.run;
             let data_dir = data_dir.unwrap_or_else(|| {
                 Path::new("runs")
                     .join(run.as_str())
@@ -259,4 +238,13 @@ fn send(
     sender.flush(timeout).map_err(SendError::Flush)?;
     tracing::info!("sent {} episodes to run '{run}'", episodes.len());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

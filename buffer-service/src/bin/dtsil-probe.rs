@@ -3,7 +3,7 @@
 use buffer_service::report;
 use clap::{Parser, Subcommand};
 use experiment::report as cli;
-use protocol::ipc::{BufferClient, Endpoint, IpcError};
+use ipc::{BufferClient, Endpoint, IpcError};
 use protocol::{BufferRequest, BufferResponse, Embedding, RunId};
 use std::io::Write;
 use std::process::ExitCode;

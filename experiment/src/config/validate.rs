@@ -27,11 +27,11 @@ impl ExperimentConfig {
                 return Err(format!("{key} = 0 is out of range: it must be at least 1"));
             }
         }
-        if self.actors.count > protocol::ipc::MAX_ACTORS {
+        if self.actors.count > protocol::run::MAX_ACTORS {
             return Err(format!(
                 "actors.count = {} is out of range: at most {} actors",
                 self.actors.count,
-                protocol::ipc::MAX_ACTORS
+                protocol::run::MAX_ACTORS
             ));
         }
         if let Some(n) = self.actors.trained_envs

@@ -2,9 +2,8 @@
 //! actors after every update.
 
 use clap::Parser;
-use experiment::config::ExperimentConfig;
+use experiment::cli::RunArgs;
 use experiment::report as cli;
-use protocol::RunId;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,15 +14,8 @@ use std::process::ExitCode;
     about = "The DTSIL learner: PPO (Eq. 2) + β·SL (Eq. 3) on the actors' rollouts"
 )]
 struct Cli {
-    /// Run id (the iceoryx2 prefix of the run's services).
-    #[arg(long)]
-    run: RunId,
-    /// Experiment config (TOML).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Override a config value, e.g. --set ppo.lr=1e-4 (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    overrides: Vec<String>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Folder for metrics.jsonl and checkpoint.bin [default: runs/RUN].
     #[arg(long, value_name = "DIR")]
     run_dir: Option<PathBuf>,
@@ -37,13 +29,21 @@ fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {
-        let config = ExperimentConfig::load_with(cli.config.as_deref(), &cli.overrides)
-            .map_err(|e| e.to_string())?;
+        let config = cli.run.config.load().map_err(|e| e.to_string())?;
         let run_dir = cli
             .run_dir
             .clone()
-            .unwrap_or_else(|| PathBuf::from("runs").join(cli.run.as_str()));
-        learner::learner::run_learner(&cli.run, config, &run_dir, cli.resume.as_deref())
+            .unwrap_or_else(|| PathBuf::from("runs").join(cli.run.run.as_str()));
+        learner::learner::run_learner(&cli.run.run, config, &run_dir, cli.resume.as_deref())
             .map_err(|e| e.to_string())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
+    }
 }

@@ -2,13 +2,17 @@
 //! processes, a progress line, a clean stop, `summary.json` and `curves.png` in the run
 //! folder. `deploy/local.sh` builds the binaries and calls it.
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches, Parser};
+use experiment::cli::ConfigArgs;
 use experiment::config::ExperimentConfig;
 use experiment::report as cli;
 use protocol::RunId;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use supervisor::{Cluster, Plan, SupervisorError, supervise};
+
+/// The main job's config, `--config`'s default.
+const DEFAULT_CONFIG: &str = "configs/key_door_treasure.toml";
 
 #[derive(Parser)]
 #[command(
@@ -17,16 +21,9 @@ use supervisor::{Cluster, Plan, SupervisorError, supervise};
     about = "Run DTSIL on one host: buffer service, learner and N actors (default: Key-Door-Treasure)"
 )]
 struct Cli {
-    /// Experiment config (TOML).
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "configs/key_door_treasure.toml"
-    )]
-    config: PathBuf,
-    /// Override a config value, e.g. --set ppo.lr=1e-4 (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    overrides: Vec<String>,
+    /// `--config` (here with a default: Key-Door-Treasure) and `--set`.
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Actor processes [default: the config's actors.count].
     #[arg(long, conflicts_with = "actors_per_core")]
     actors: Option<usize>,
@@ -101,7 +98,12 @@ fn host_name(s: &str) -> Result<String, String> {
 
 fn main() -> ExitCode {
     cli::init_logging();
-    let cli = Cli::parse();
+    // The shared `--config` takes the main job's config as its default here.
+    let command = Cli::command().mut_arg("config", |a| {
+        a.default_value(DEFAULT_CONFIG)
+            .help("Experiment config (TOML)")
+    });
+    let cli = Cli::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     cli::run_main(|| {
         let run_dir = run(&cli).map_err(|e| e.to_string())?;
         println!("{}", run_dir.display());
@@ -111,7 +113,7 @@ fn main() -> ExitCode {
 
 /// Runs the run the command line asks for; returns its folder.
 fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
-    let mut overrides = cli.overrides.clone();
+    let mut overrides = cli.config.overrides.clone();
     if let Some(seed) = cli.seed {
         overrides.push(format!("run.seed={seed}"));
     }
@@ -129,9 +131,13 @@ fn run(cli: &Cli) -> Result<PathBuf, SupervisorError> {
     if let Some(n) = cli.actors.or(cli.actors_per_core.map(per_core)) {
         overrides.push(format!("actors.count={n}"));
     }
-    let config = ExperimentConfig::load_with(Some(&cli.config), &overrides)?;
-    let stem = cli
+    let config_file = cli
         .config
+        .config
+        .as_deref()
+        .unwrap_or(Path::new(DEFAULT_CONFIG));
+    let config = ExperimentConfig::load_with(Some(config_file), &overrides)?;
+    let stem = config_file
         .file_stem()
         .map_or("run".into(), |s| s.to_string_lossy().into_owned());
     let stamp = std::time::SystemTime::now()
@@ -211,5 +217,14 @@ fn positive_fraction(text: &str) -> Result<f64, String> {
         _ => Err(format!(
             "{text:?} is not a number above 0 (e.g. 0.5, 1 or 2)"
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        use clap::CommandFactory;
+        super::Cli::command().debug_assert();
     }
 }

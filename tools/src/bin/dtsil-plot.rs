@@ -11,9 +11,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use protocol::metrics::{Metrics, read_metrics};
-use serde_json::Value;
 use tools::Error;
 use tools::plot::{self, Curve, Panel, Series};
+use tools::table;
 
 /// One panel of Fig. 4: the metric, its field name in metrics.jsonl, panel title, y-axis label.
 struct Fig4Panel {
@@ -126,6 +126,19 @@ enum Command {
         #[arg(required = true, value_name = "LABEL=GLOB_OR_FILES")]
         runs: Vec<String>,
     },
+    /// The README's results table: one row per domain of MANIFEST (docs/results/headline.toml),
+    /// made from the summary.json files of the committed runs it names.
+    ///
+    /// Per row: the runs whose best return reached the row's goal, the env steps and wall
+    /// time they took to it (median, min–max), the config and the runs' folder.
+    Headline {
+        /// The manifest (TOML: [[row]] with domain, results, paper, goal, config, runs, data).
+        #[arg(default_value = "docs/results/headline.toml")]
+        manifest: PathBuf,
+        /// The folder the manifest's paths start from (the repository's root).
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+    },
     /// The cells the buffer's trajectories visit at points of a run (Fig. 5), one PNG each.
     ///
     /// Rebuilds the buffer from the run's episode log and writes
@@ -160,7 +173,14 @@ fn run(command: Command) -> Result<(), Error> {
             metric,
             runs,
         } => compare(&out_dir, &metric, &runs),
-        Command::Table { optimum, runs } => table(optimum, &runs),
+        Command::Table { optimum, runs } => {
+            print!("{}", table::methods(optimum, &labelled_files(&runs)?)?);
+            Ok(())
+        }
+        Command::Headline { manifest, root } => {
+            print!("{}", table::headline(&manifest, &root)?);
+            Ok(())
+        }
         Command::Coverage {
             out_dir,
             at,
@@ -289,88 +309,6 @@ fn compare(out_dir: &Path, fields: &[String], runs: &[String]) -> Result<(), Err
         println!("{}", out.display());
     }
     Ok(())
-}
-
-/// Prints the Markdown table of `Command::Table`.
-fn table(optimum: f64, runs: &[String]) -> Result<(), Error> {
-    println!(
-        "| method | runs | best return | avg return (last 40) | distinct embeddings | reached {optimum} | env steps to it |"
-    );
-    println!("|---|---|---|---|---|---|---|");
-    for (label, files) in labelled_files(runs)? {
-        let summaries = files
-            .iter()
-            .map(|file| {
-                let text = fs::read_to_string(file).map_err(|source| Error::Read {
-                    path: file.clone(),
-                    source,
-                })?;
-                serde_json::from_str::<Value>(&text).map_err(|source| Error::Summary {
-                    path: file.clone(),
-                    source,
-                })
-            })
-            .collect::<Result<Vec<Value>, Error>>()?;
-        let field = |name: &str| -> Vec<f64> {
-            summaries.iter().filter_map(|s| s[name].as_f64()).collect()
-        };
-        let to_optimum: Vec<f64> = summaries
-            .iter()
-            .filter(|s| s["best_return"].as_f64().is_some_and(|b| b >= optimum))
-            .filter_map(|s| s["steps_to_best"].as_f64())
-            .collect();
-        println!(
-            "| {label} | {} | {} | {} | {} | {}/{} | {} |",
-            summaries.len(),
-            spread(&field("best_return"), mean),
-            spread(&field("avg_return_last40"), mean),
-            spread(&field("distinct_embeddings"), mean),
-            to_optimum.len(),
-            summaries.len(),
-            spread(&to_optimum, median),
-        );
-    }
-    Ok(())
-}
-
-fn mean(v: &mut [f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len() as f64
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
-
-/// "centre (min–max)" of the values, "-" without any.
-fn spread(values: &[f64], centre: fn(&mut [f64]) -> f64) -> String {
-    if values.is_empty() {
-        return "-".into();
-    }
-    let mut v = values.to_vec();
-    let (lo, hi) = v
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-            (lo.min(x), hi.max(x))
-        });
-    let c = centre(&mut v);
-    let show = |x: f64| {
-        if x.abs() >= 1000.0 || x.fract() == 0.0 {
-            format!("{:.0}", x)
-        } else {
-            format!("{:.2}", x)
-        }
-    };
-    if v.len() == 1 {
-        show(c)
-    } else {
-        format!("{} ({}–{})", show(c), show(lo), show(hi))
-    }
 }
 
 /// Parses `LABEL=FILES` arguments into labels (in first-seen order) with their expanded files.

@@ -2,8 +2,8 @@
 //! same endpoint says the process is stopping. (A test binary of its own: the signal goes
 //! to the whole process.)
 
+use ipc::Endpoint;
 use protocol::RunId;
-use protocol::ipc::Endpoint;
 use std::time::Duration;
 
 #[test]
@@ -20,4 +20,16 @@ fn a_signal_seen_once_is_seen_by_every_later_check() {
     // …and the loop around it still stops.
     assert!(!endpoint.is_running());
     assert!(!endpoint.sleep_while_running(Duration::from_millis(1)));
+
+    // What the test made in shared memory goes with it.
+    drop(endpoint);
+    ipc::clean_up_run(&run).unwrap();
+    let prefix = run.prefix();
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
 }

@@ -1,11 +1,11 @@
 //! One process's membership in a run: an iceoryx2 node under the run's prefix, which also
 //! learns of termination signals (Ctrl-C, SIGTERM).
 
-use super::cleanup::restrict_to_owner;
-use super::qos::BUFFER;
-use super::{Ipc, IpcError, iox, run_config};
-use crate::run::RunId;
+use crate::cleanup::restrict_to_owner;
+use crate::qos::BUFFER;
+use crate::{Ipc, IpcError, iox, run_config};
 use iceoryx2::prelude::*;
+use protocol::RunId;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 

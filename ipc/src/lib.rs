@@ -1,4 +1,6 @@
-//! The one place that opens iceoryx2 services, each with its quality of service.
+//! The one place that opens iceoryx2 services, each with its quality of service: the
+//! shared-memory transport of the messages that `protocol` defines. Only the processes of a
+//! run link it; an environment or a config never does.
 //!
 //! Services of a run (all under the run's prefix):
 //! - `dtsil/episodes` (publish-subscribe of bytes): actors → buffer, one message per episode;
@@ -26,11 +28,11 @@ pub use ports::{
     BufferClient, BufferServer, EpisodeSender, FramesSender, Receiver, RolloutSender, Wakeup,
     WeightsPublisher, WeightsSubscriber,
 };
-pub use qos::MAX_ACTORS;
+pub use protocol::run::MAX_ACTORS;
 
-use crate::episode::Rejection;
-use crate::run::RunId;
 use iceoryx2::prelude::*;
+use protocol::Rejection;
+use protocol::RunId;
 use std::fmt;
 use std::time::Duration;
 

@@ -2,17 +2,12 @@
 //! them, who asks the buffer service and who answers. Sends never drop a message silently:
 //! they retry while nobody listens and while the receiver's queue is full.
 
-use super::endpoint::Endpoint;
-use super::qos::{
+use crate::endpoint::Endpoint;
+use crate::qos::{
     BACKPRESSURE_WAIT, BUFFER, EPISODE_QUEUE, EPISODES, FRAME_QUEUE, FRAMES, RETRY_PAUSE,
     ROLLOUT_QUEUE, ROLLOUTS,
 };
-use super::{Ipc, IpcError, iox};
-use crate::codec;
-use crate::episode::Episode;
-use crate::frames::EpisodeFrames;
-use crate::messages::{BufferRequest, BufferResponse};
-use crate::rollout::{Rollout, Weights};
+use crate::{Ipc, IpcError, iox};
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
@@ -21,6 +16,11 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use protocol::Episode;
+use protocol::EpisodeFrames;
+use protocol::codec;
+use protocol::{BufferRequest, BufferResponse};
+use protocol::{Rollout, Weights};
 use std::time::{Duration, Instant};
 
 impl Endpoint {

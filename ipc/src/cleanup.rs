@@ -1,9 +1,9 @@
 //! What a run leaves in shared memory: the resources of processes that died (kill -9), its
 //! management segment, and files of processes killed half-way through making them.
 
-use super::{Ipc, IpcError, iox, run_config};
-use crate::run::RunId;
+use crate::{Ipc, IpcError, iox, run_config};
 use iceoryx2::prelude::*;
+use protocol::RunId;
 
 /// Where iceoryx2 keeps shared memory on Linux.
 const SHARED_MEMORY_DIR: &str = "/dev/shm";

@@ -2,9 +2,10 @@
 //! nodes, publishers and subscribers each takes. Every process opens a service through
 //! these functions, so all of them open it with the same numbers.
 
-use super::endpoint::Endpoint;
-use super::{Ipc, IpcError, iox};
+use crate::endpoint::Endpoint;
+use crate::{Ipc, IpcError, iox};
 use iceoryx2::prelude::*;
+use protocol::run::MAX_ACTORS;
 use std::time::Duration;
 
 pub(crate) type BytesTopic =
@@ -13,8 +14,6 @@ pub(crate) type BytesRequests =
     iceoryx2::service::port_factory::request_response::PortFactory<Ipc, [u8], (), [u8], ()>;
 pub(crate) type Events = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
 
-/// Actor processes a run may have; the QoS below is sized for them.
-pub const MAX_ACTORS: usize = 64;
 /// Nodes per service: every actor plus learner, buffer, supervisor and some probes.
 pub(crate) const MAX_NODES: usize = MAX_ACTORS + 32;
 /// Episodes that may wait in the buffer's queue before senders feel back-pressure.
@@ -25,7 +24,7 @@ pub(crate) const BACKPRESSURE_WAIT: Duration = Duration::from_millis(200);
 pub(crate) const RETRY_PAUSE: Duration = Duration::from_millis(5);
 
 pub(crate) const EPISODES: &str = "dtsil/episodes";
-/// A pixel env's episodes' frames, beside their episodes (see [`crate::EpisodeFrames`]).
+/// A pixel env's episodes' frames, beside their episodes (see [`protocol::EpisodeFrames`]).
 pub(crate) const FRAMES: &str = "dtsil/frames";
 /// Episodes' frames that may wait for the buffer service (each up to a few MB).
 pub(crate) const FRAME_QUEUE: usize = 8;
