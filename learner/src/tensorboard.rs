@@ -17,7 +17,7 @@
 
 use prost::Message;
 use protocol::metrics::Metrics;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
@@ -171,25 +171,10 @@ impl TensorboardLog {
             path: path.clone(),
             source,
         };
-        let bytes = match std::fs::read(&path) {
-            Ok(bytes) => bytes,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-            Err(e) => return Err(open_error(e)),
-        };
-        let (events, whole) = whole_records(&bytes);
-        let file = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .map_err(open_error)?;
-        if whole < bytes.len() {
-            tracing::warn!(
-                "{}: cut a half-written last record ({} bytes)",
-                path.display(),
-                bytes.len() - whole
-            );
-            file.set_len(whole as u64).map_err(open_error)?;
-        }
+        let (file, bytes) =
+            protocol::framed::open_to_append(&path, "record", |b| whole_records(b).1)
+                .map_err(open_error)?;
+        let (events, _) = whole_records(&bytes);
         let mut log = Self {
             path,
             out: BufWriter::new(file),
@@ -331,7 +316,7 @@ mod tests {
         let path = existing_event_file(&dir).unwrap();
         let mut torn = frame(&Event::default().encode_to_vec());
         torn.truncate(torn.len() - 3);
-        OpenOptions::new()
+        std::fs::OpenOptions::new()
             .append(true)
             .open(&path)
             .unwrap()

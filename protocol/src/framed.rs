@@ -41,6 +41,37 @@ pub fn write(path: &Path, magic: &[u8; 8], version: u32, body: &[u8]) -> std::io
     Ok(())
 }
 
+/// Opens `path` for appending (created if missing) after cutting what a writer killed
+/// half-way through its last item left: `whole` says how many of the file's first bytes are
+/// whole items. Returns the file and those bytes; `item` names an item in the warning
+/// ("line", "record").
+pub fn open_to_append(
+    path: &Path,
+    item: &str,
+    whole: impl FnOnce(&[u8]) -> usize,
+) -> std::io::Result<(fs::File, Vec<u8>)> {
+    let mut bytes = match fs::read(path) {
+        Ok(bytes) => bytes,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(e),
+    };
+    let file = fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)?;
+    let whole = whole(&bytes);
+    if whole < bytes.len() {
+        tracing::warn!(
+            "{}: cut a half-written last {item} ({} bytes)",
+            path.display(),
+            bytes.len() - whole
+        );
+        file.set_len(whole as u64)?;
+        bytes.truncate(whole);
+    }
+    Ok((file, bytes))
+}
+
 /// One record of an append-only file.
 pub fn record(body: &[u8]) -> Vec<u8> {
     let mut record = Vec::with_capacity(body.len() + 8);

@@ -6,7 +6,7 @@
 //! is widened once, here, so every reader sees the same number.
 
 use serde::{Deserialize, Serialize};
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
@@ -108,21 +108,10 @@ impl MetricsLog {
             path: path.to_owned(),
             source,
         };
-        let file = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(path)
-            .map_err(error)?;
-        let text = std::fs::read(path).map_err(error)?;
-        let whole = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        if whole < text.len() {
-            tracing::warn!(
-                "{}: cut a half-written last line ({} bytes)",
-                path.display(),
-                text.len() - whole
-            );
-            file.set_len(whole as u64).map_err(error)?;
-        }
+        let (file, _) = crate::framed::open_to_append(path, "line", |text| {
+            text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+        })
+        .map_err(error)?;
         Ok(Self {
             path: path.to_owned(),
             out: BufWriter::new(file),
@@ -265,7 +254,10 @@ mod tests {
         log.write(&line(2)).unwrap();
         assert_eq!(tail.read_new().unwrap(), vec![line(1), line(2)]);
         // A line still being written is left for the next call; a bad line is skipped.
-        let mut file = OpenOptions::new().append(true).open(&path).unwrap();
+        let mut file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
         file.write_all(b"not metrics\n{\"updates\":3").unwrap();
         assert!(tail.read_new().unwrap().is_empty());
         drop(file);

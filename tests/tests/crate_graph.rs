@@ -7,25 +7,16 @@ use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::Command;
 
-/// Crates of the normal (non-dev, non-build) dependency tree of `package`, as `cargo tree`
-/// resolves it for this machine.
-fn dependency_tree(package: &str) -> BTreeSet<String> {
+/// `cargo tree -p package -e normal --prefix none` with `extra` arguments: one crate per
+/// line, as cargo resolves them for this machine.
+fn cargo_tree(package: &str, extra: &[&str]) -> Vec<String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = Command::new(cargo)
         .current_dir(&workspace)
-        .args([
-            "tree",
-            "--offline",
-            "-p",
-            package,
-            "-e",
-            "normal",
-            "--prefix",
-            "none",
-            "--format",
-            "{p}",
-        ])
+        .args(["tree", "--offline", "-p", package, "-e", "normal"])
+        .args(["--prefix", "none", "--format", "{p}"])
+        .args(extra)
         .output()
         .expect("cargo runs");
     assert!(
@@ -37,6 +28,11 @@ fn dependency_tree(package: &str) -> BTreeSet<String> {
         .lines()
         .filter_map(|l| l.split_whitespace().next().map(str::to_owned))
         .collect()
+}
+
+/// Crates of the normal (non-dev, non-build) dependency tree of `package`.
+fn dependency_tree(package: &str) -> BTreeSet<String> {
+    cargo_tree(package, &[]).into_iter().collect()
 }
 
 /// What no crate below the actor may pull in (nor zenoh: a process never knows whether a
@@ -54,33 +50,10 @@ const FORBIDDEN: [&str; 8] = [
 
 /// The workspace crates `package` depends on directly (normal dependencies).
 fn workspace_dependencies(package: &str, workspace: &BTreeSet<String>) -> BTreeSet<String> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let out = Command::new(cargo)
-        .current_dir(&root)
-        .args([
-            "tree",
-            "--offline",
-            "-p",
-            package,
-            "-e",
-            "normal",
-            "--depth",
-            "1",
-            "--prefix",
-            "none",
-            "--format",
-            "{p}",
-        ])
-        .output()
-        .expect("cargo runs");
-    assert!(out.status.success(), "cargo tree -p {package} --depth 1");
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
+    cargo_tree(package, &["--depth", "1"])
+        .into_iter()
         .skip(1)
-        .filter_map(|l| l.split_whitespace().next())
-        .filter(|c| workspace.contains(*c))
-        .map(str::to_owned)
+        .filter(|c| workspace.contains(c))
         .collect()
 }
 
