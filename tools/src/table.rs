@@ -75,6 +75,19 @@ pub fn spread(values: &[f64], centre: fn(&mut [f64]) -> f64) -> String {
     spread_with(values, centre, number)
 }
 
+/// A whole number with thousands separated: 11,600.
+fn thousands(x: f64) -> String {
+    let digits = format!("{:.0}", x.abs());
+    let mut out = String::new();
+    for (i, d) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(d);
+    }
+    if x < 0.0 { format!("-{out}") } else { out }
+}
+
 /// Env steps as a reader takes them in: 188k, 37.6M.
 fn env_steps(x: f64) -> String {
     if x >= 1e6 {
@@ -192,13 +205,13 @@ pub fn headline(manifest: &Path, root: &Path) -> Result<String, Error> {
         let reached = reaching(&summaries, row.goal);
         writeln!(
             out,
-            "| [{}]({}) | {} | {} of {} reach {} | {} | {} | [{}]({}) | [{} runs]({}) |",
+            "| [{}]({}) | {} | {} of {} reach {} | {} | {} | [{}]({}) | [{} run{}]({}) |",
             row.domain,
             row.results,
             row.paper,
             reached.len(),
             summaries.len(),
-            number(row.goal),
+            thousands(row.goal),
             spread_with(&field(&reached, "steps_to_best"), median, env_steps),
             spread_with(&field(&reached, "wall_s_to_best"), median, duration),
             Path::new(&row.config)
@@ -206,6 +219,7 @@ pub fn headline(manifest: &Path, root: &Path) -> Result<String, Error> {
                 .map_or(row.config.clone(), |n| n.to_string_lossy().into_owned()),
             row.config,
             summaries.len(),
+            if summaries.len() == 1 { "" } else { "s" },
             row.data,
         )
         .expect("a String takes writes");
@@ -294,5 +308,8 @@ data = "runs"
         assert_eq!(duration(3_657.0), "1 h 01 min");
         assert_eq!(env_steps(187_933.0), "188k");
         assert_eq!(env_steps(37_630_000.0), "37.6M");
+        assert_eq!(thousands(11_600.0), "11,600");
+        assert_eq!(thousands(8.0), "8");
+        assert_eq!(thousands(1_234_567.0), "1,234,567");
     }
 }
