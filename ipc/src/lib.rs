@@ -31,8 +31,7 @@ pub use ports::{
 pub use protocol::run::MAX_ACTORS;
 
 use iceoryx2::prelude::*;
-use protocol::Rejection;
-use protocol::RunId;
+use protocol::{Rejection, RunId};
 use std::fmt;
 use std::time::Duration;
 

@@ -16,11 +16,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use protocol::Episode;
-use protocol::EpisodeFrames;
-use protocol::codec;
-use protocol::{BufferRequest, BufferResponse};
-use protocol::{Rollout, Weights};
+use protocol::{BufferRequest, BufferResponse, Episode, EpisodeFrames, Rollout, Weights, codec};
 use std::time::{Duration, Instant};
 
 impl Endpoint {

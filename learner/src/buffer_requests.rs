@@ -4,8 +4,7 @@
 //! the service is away (killed, restarting) and goes on without its answers until it is back.
 
 use experiment::config::DtsilConfig;
-use ipc::BufferClient;
-use ipc::IpcError;
+use ipc::{BufferClient, IpcError};
 use protocol::{BufferRequest, BufferResponse, SlWindow, Stats};
 use std::time::{Duration, Instant};
 

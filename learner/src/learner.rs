@@ -12,10 +12,9 @@ use crate::update::{self, Queued, UpdateInputs, UpdateState};
 use envs::{ActionSpace, Domain, make_domain};
 use experiment::config::ExperimentConfig;
 use experiment::seed::{self, stream};
-use ipc::IpcError;
-use ipc::{Endpoint, WeightsPublisher};
+use ipc::{Endpoint, IpcError, WeightsPublisher};
 use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
-use protocol::metrics::{Metrics, MetricsLog, read_metrics};
+use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
 use protocol::{Rollout, RunId, Weights, codec, framed};
 use std::collections::{BTreeMap, VecDeque};
@@ -158,8 +157,8 @@ pub fn run_learner(
         .self_imitates()
         .then(|| open_replay(&config, &layout, resume));
     let metrics_path = run_dir.join(METRICS_FILE);
-    let metrics = MetricsLog::open(&metrics_path)?;
-    let tensorboard = TensorboardLog::open(run_dir, &read_metrics(&metrics_path)?)?;
+    let (metrics, lines) = MetricsLog::open_reading(&metrics_path)?;
+    let tensorboard = TensorboardLog::open(run_dir, &lines)?;
     let endpoint = Endpoint::join(run, "learner")?;
     let rollouts = endpoint.rollout_receiver()?;
     let mut learner = Learner {

@@ -171,10 +171,13 @@ impl TensorboardLog {
             path: path.clone(),
             source,
         };
-        let (file, bytes) =
-            protocol::framed::open_to_append(&path, "record", |b| whole_records(b).1)
-                .map_err(open_error)?;
-        let (events, _) = whole_records(&bytes);
+        let mut events = Vec::new();
+        let (file, _) = protocol::framed::open_to_append(&path, "record", |bytes| {
+            let whole;
+            (events, whole) = whole_records(bytes);
+            whole
+        })
+        .map_err(open_error)?;
         let mut log = Self {
             path,
             out: BufWriter::new(file),

@@ -104,18 +104,35 @@ impl MetricsLog {
     /// Opens `path` for appending (a resumed run continues its file). A last line that a
     /// killed learner left half-written is cut, so every line stays one JSON object.
     pub fn open(path: &Path) -> Result<Self, MetricsError> {
-        let error = |source| MetricsError::Open {
+        Self::open_file(path).map(|(log, _)| log)
+    }
+
+    /// [`open`](Self::open), also returning the lines already in the file (read once, for
+    /// a writer that mirrors them).
+    pub fn open_reading(path: &Path) -> Result<(Self, Vec<Metrics>), MetricsError> {
+        let (log, bytes) = Self::open_file(path)?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| MetricsError::Open {
             path: path.to_owned(),
-            source,
-        };
-        let (file, _) = crate::framed::open_to_append(path, "line", |text| {
+            source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+        })?;
+        let lines = parse_lines(text, path, 0)?;
+        Ok((log, lines))
+    }
+
+    /// The file opened for appending, and its whole lines' bytes.
+    fn open_file(path: &Path) -> Result<(Self, Vec<u8>), MetricsError> {
+        let (file, bytes) = crate::framed::open_to_append(path, "line", |text| {
             text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
         })
-        .map_err(error)?;
-        Ok(Self {
+        .map_err(|source| MetricsError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
+        let log = Self {
             path: path.to_owned(),
             out: BufWriter::new(file),
-        })
+        };
+        Ok((log, bytes))
     }
 
     pub fn write(&mut self, metrics: &Metrics) -> Result<(), MetricsError> {
@@ -229,7 +246,12 @@ mod tests {
         };
         let line = serde_json::to_string(&first).unwrap();
         std::fs::write(&path, format!("{line}\n{{\"upda")).unwrap();
-        let mut log = MetricsLog::open(&path).unwrap();
+        let (mut log, before) = MetricsLog::open_reading(&path).unwrap();
+        assert_eq!(
+            before,
+            vec![first.clone()],
+            "the whole line, not the cut one"
+        );
         let second = Metrics {
             updates: 2,
             sl_accuracy: Some(0.5),

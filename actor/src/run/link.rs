@@ -9,8 +9,7 @@
 
 use super::error::ActorError;
 use super::outbox::Outbox;
-use ipc::IpcError;
-use ipc::{BufferClient, Endpoint, EpisodeSender};
+use ipc::{BufferClient, Endpoint, EpisodeSender, IpcError};
 use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, codec};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
