@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy|e2e|cluster|actors|all]
+# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|all]
 #   buffer: in-process Alg. 2 / Alg. 3 (criterion), then the live service over iceoryx2 with
 #           2 publisher processes of 1000-step episodes, demo round trips and weights
 #           publish-to-load (BENCH_EPISODES per publisher, default 500), on shared memory and
 #           then across a pair of bridges on loopback.
 #   envs:   raw environment steps/s of each domain (criterion).
-#   policy: the training step at the configs' shapes on 1 and 2 gradient shards, and the
-#           forward pass (criterion); with JAX_ANCHOR=path/to/jax_step.py (a JAX version of
+#   policy [DEVICE ...]: the training step at the configs' shapes on 1 and 2 gradient
+#           shards, and the forward pass (criterion), on each DEVICE in turn (cpu, the
+#           default; wgpu; cuda: built with that feature, the groups' names ending in
+#           @wgpu or @cuda, 1 shard); with JAX_ANCHOR=path/to/jax_step.py (a JAX version of
 #           the same step, run by JAX_PYTHON, default ~/.cache/jax-anchor/bin/python) its
 #           figures at the same shapes beside them, on 1 thread and on 2 shards.
 #   e2e:    a fixed-budget DTSIL run without the early stop (E2E_CONFIG, default
@@ -37,7 +39,18 @@ bench_envs() {
 }
 
 bench_policy() {
-    cargo bench -p policy --bench policy
+    local devices=("$@") device
+    [[ ${#devices[@]} -gt 0 ]] || devices=(cpu)
+    for device in "${devices[@]}"; do
+        case "$device" in
+            cpu) cargo bench -p policy --bench policy ;;
+            wgpu | cuda)
+                [[ "$device" != wgpu ]] || deploy/fetch-vulkan.sh >/dev/null
+                DTSIL_BENCH_DEVICE="$device" cargo bench -p policy --features "$device" --bench policy
+                ;;
+            *) echo "error: unknown device $device: use cpu, wgpu or cuda" >&2; return 1 ;;
+        esac
+    done
     local python="${JAX_PYTHON:-$HOME/.cache/jax-anchor/bin/python}"
     if [[ -z "${JAX_ANCHOR:-}" ]]; then
         echo "no reference beside it: set JAX_ANCHOR=path/to/jax_step.py to time the JAX step too"
@@ -165,10 +178,10 @@ EOF
 case "$what" in
     buffer) bench_buffer ;;
     envs) bench_envs ;;
-    policy) bench_policy ;;
+    policy) shift; bench_policy "$@" ;;
     e2e) shift; bench_e2e "$@" ;;
     cluster) shift; bench_cluster "$@" ;;
     actors) bench_actors ;;
     all) bench_buffer; bench_envs; bench_policy; bench_e2e; bench_actors ;;
-    *) echo "usage: deploy/bench.sh [buffer|envs|policy|e2e|cluster|actors|all]" >&2; exit 2 ;;
+    *) echo "usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|all]" >&2; exit 2 ;;
 esac

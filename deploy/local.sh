@@ -10,7 +10,10 @@
 # `mujoco`) when deploy/fetch-mujoco.sh can provide the library, Atari (feature `atari`)
 # when deploy/fetch-atari.sh can provide cmake and the ROM; a run of a domain left out says
 # so. It is built in a cargo run of its own so that no other process links a simulator;
-# the builds keep their artifacts side by side, so neither rebuilds the other's.
+# the builds keep their artifacts side by side, so neither rebuilds the other's. The
+# learner is built with the device the run asks for (`learner.device = "wgpu"` or "cuda",
+# in the config's [learner] section or as `--set learner.device=…`), which needs that
+# feature; for wgpu, deploy/fetch-vulkan.sh makes sure a Vulkan driver is there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 features=()
@@ -25,8 +28,30 @@ if deploy/fetch-atari.sh >/dev/null; then
 else
     echo "warning: building the actor without Atari (see the error above)" >&2
 fi
+# The run's learner.device: the last --set of it, else the config's [learner] device.
+learner_device() {
+    local config=configs/key_door_treasure.toml device="" i
+    local args=("$@")
+    for ((i = 0; i < ${#args[@]}; i++)); do
+        case "${args[i]}" in
+            --config) config="${args[i + 1]:-}" ;;
+            --config=*) config="${args[i]#--config=}" ;;
+            --set) [[ "${args[i + 1]:-}" != learner.device=* ]] || device="${args[i + 1]#learner.device=}" ;;
+            --set=learner.device=*) device="${args[i]#--set=learner.device=}" ;;
+        esac
+    done
+    if [[ -z "$device" && -f "$config" ]]; then
+        device="$(awk '/^\[/ { section = $0 } section == "[learner]" && /^device *=/ { sub(/^device *= */, ""); print }' "$config")"
+    fi
+    echo "${device//\"/}"
+}
+learner_features=()
+case "$(learner_device "$@")" in
+    wgpu) deploy/fetch-vulkan.sh >/dev/null; learner_features=(--features learner/wgpu) ;;
+    cuda) learner_features=(--features learner/cuda) ;;
+esac
 cargo build --release --quiet -p actor --features "$(IFS=,; echo "${features[*]}")"
-cargo build --release --quiet -p buffer-service -p learner -p supervisor -p tools --bins
+cargo build --release --quiet -p buffer-service -p learner -p supervisor -p tools --bins "${learner_features[@]}"
 # The bridge (and zenoh with it) only for a run across hosts (deploy/cluster.sh).
 if [[ " $* " == *" --hub "* || " $* " == *" --join "* ]]; then
     cargo build --release --quiet -p bridge --bins

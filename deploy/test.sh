@@ -4,8 +4,10 @@
 # .cache/) and Atari Montezuma's Revenge (ALE built by ale-sys with cmake, the ROM from
 # deploy/fetch-atari.sh), envs and the actor's replay, built in a cargo run of their own so
 # that no other crate is built with a simulator. TensorBoard's reader (PyPI, into .cache/)
-# checks the learner's event files. At the end, nothing the tests made may be left in
-# /dev/shm.
+# checks the learner's event files. The binaries and tests are built with the learner's wgpu
+# backend, which runs on a Vulkan driver (Mesa's lavapipe, on the CPU, where there is no
+# GPU: deploy/fetch-vulkan.sh); the CUDA backend is linted, not run. At the end, nothing the
+# tests made may be left in /dev/shm.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)"
@@ -13,17 +15,24 @@ export MUJOCO_DYNAMIC_LINK_DIR
 deploy/fetch-atari.sh >/dev/null
 DTSIL_TENSORBOARD_PYTHON="$(deploy/fetch-tensorboard.sh)"
 export DTSIL_TENSORBOARD_PYTHON
+deploy/fetch-vulkan.sh >/dev/null
 shm_before="$(mktemp)"
 trap 'rm -f "$shm_before"' EXIT
 ls /dev/shm | grep '^dtsil_' | sort >"$shm_before" || true
+wgpu=(--features integration-tests/wgpu)
 simulators=(-p envs -p actor --features actor/mujoco,actor/atari)
 cargo fmt --all -- --check
-cargo clippy --workspace --all-targets -- -D warnings
+cargo clippy --workspace --all-targets "${wgpu[@]}" -- -D warnings
+# The CUDA backend is linted without a GPU or the CUDA toolkit (cudarc loads the driver at
+# run time). cubecl-cuda's build fetches a prebuilt LLVM (for PTX) from GitHub, which a
+# check, without code generation or linking, does not need: DOCS_RS=1 is how its build
+# script is told to skip the download.
+DOCS_RS=1 cargo clippy -p policy -p learner --all-targets --features learner/cuda -- -D warnings
 cargo clippy "${simulators[@]}" --all-targets -- -D warnings
 # The binaries with the tests' feature set (dev-dependencies unify features): `cargo test`
 # then builds nothing again, where a plain `--bins` build would be rebuilt for the tests.
-cargo build --workspace --bins --tests
-cargo test --workspace
+cargo build --workspace --bins --tests "${wgpu[@]}"
+cargo test --workspace "${wgpu[@]}"
 cargo test "${simulators[@]}"
 # The maps against their shared definitions, where those lie beside the repository.
 if [[ -d ../shared/envs ]]; then

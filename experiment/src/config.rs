@@ -17,6 +17,7 @@ pub struct ExperimentConfig {
     pub actors: ActorsConfig,
     pub dtsil: DtsilConfig,
     pub ppo: PpoConfig,
+    pub learner: LearnerConfig,
     pub sil: SilConfig,
     pub buffer: BufferConfig,
     pub cluster: ClusterConfig,
@@ -355,6 +356,39 @@ impl Default for PpoConfig {
             checkpoint_every: 50,
             gradient_shards: 2,
             behaviour_weight_cap: 1.0,
+        }
+    }
+}
+
+/// The learner process.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerConfig {
+    /// Where the training step runs. Not part of the run's definition in the way
+    /// `ppo.gradient_shards` is: another device sums in another order, so a run continued on
+    /// another device goes on from the same state but not bit for bit as it would have.
+    pub device: LearnerDevice,
+}
+
+/// `learner.device`: the CPU backend (the default, and what the actors infer on), or a GPU
+/// through burn's wgpu runtime (Vulkan, Metal, DX12) or CUDA runtime, each needing a
+/// `dtsil-learner` built with the feature of that name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearnerDevice {
+    #[default]
+    Cpu,
+    Wgpu,
+    Cuda,
+}
+
+impl LearnerDevice {
+    /// The config's spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LearnerDevice::Cpu => "cpu",
+            LearnerDevice::Wgpu => "wgpu",
+            LearnerDevice::Cuda => "cuda",
         }
     }
 }

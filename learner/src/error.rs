@@ -42,6 +42,8 @@ pub enum LearnerError {
     #[error(transparent)]
     Env(#[from] envs::EnvError),
     #[error(transparent)]
+    Device(#[from] policy::DeviceError),
+    #[error(transparent)]
     StateFile(#[from] StateFileError),
     #[error("checkpoint {}: {source}", path.display())]
     Policy { path: PathBuf, source: PolicyError },

@@ -10,10 +10,12 @@ use crate::sil::{self, SilReplay};
 use crate::tensorboard::TensorboardLog;
 use crate::update::{self, Queued, UpdateInputs, UpdateState};
 use envs::{ActionSpace, Domain, make_domain};
-use experiment::config::ExperimentConfig;
+use experiment::config::{ExperimentConfig, LearnerDevice};
 use experiment::seed::{self, stream};
 use ipc::{Endpoint, IpcError, WeightsPublisher};
-use policy::{PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer};
+use policy::{
+    ComputeDevice, OpenedDevice, PolicyConfig, PpoHyper, SequenceBatch, SilHyper, Trainer,
+};
 use protocol::metrics::{Metrics, MetricsLog};
 use protocol::run_folder::{CHECKPOINT_FILE, METRICS_FILE};
 use protocol::{Rollout, RunId, Weights, codec, framed};
@@ -88,6 +90,18 @@ fn describe(pc: &PolicyConfig) -> String {
     format!("{} features per embedding, {head}{pixels}", pc.feature_dim)
 }
 
+/// Opens `learner.device`, checked by running an operation there; a device that is not
+/// there (no driver, no adapter, a build without its feature) is one error line naming what
+/// to install or set.
+pub fn open_device(device: LearnerDevice) -> Result<OpenedDevice, LearnerError> {
+    let device = match device {
+        LearnerDevice::Cpu => ComputeDevice::Cpu,
+        LearnerDevice::Wgpu => ComputeDevice::Wgpu,
+        LearnerDevice::Cuda => ComputeDevice::Cuda,
+    };
+    Ok(device.open()?)
+}
+
 /// Runs the learner of `run` until a termination signal; `resume` continues from a
 /// checkpoint.
 pub fn run_learner(
@@ -96,6 +110,7 @@ pub fn run_learner(
     run_dir: &Path,
     resume: Option<&Path>,
 ) -> Result<(), LearnerError> {
+    let device = open_device(config.learner.device)?;
     std::fs::create_dir_all(run_dir).map_err(|source| LearnerError::RunFolder {
         path: run_dir.to_owned(),
         source,
@@ -145,6 +160,8 @@ pub fn run_learner(
         }
     };
 
+    tracing::info!("training on {}", device.name);
+    trainer.to_device(&device);
     trainer.set_shards(config.ppo.gradient_shards);
     trainer.set_sil(SilHyper {
         value_coef: config.sil.value_coef,

@@ -1,62 +1,58 @@
-//! Costs on the actor's and the learner's hot paths.
+//! Costs on the actor's and the learner's hot paths, on the CPU backend or, with
+//! `DTSIL_BENCH_DEVICE=wgpu` or `cuda` (and the feature of that name), on that device: the
+//! groups' names then end in `@wgpu` or `@cuda`, and the gradient-shard variants are left
+//! out (a device takes the whole minibatch at once).
 
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use policy::{
-    Inference, Observation, PolicyConfig, PpoHyper, PpoTargets, SequenceBatch, StepOutput, Trainer,
+    ComputeDevice, Inference, Observation, OpenedDevice, PolicyConfig, PpoHyper, PpoTargets,
+    StepOutput, Trainer,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn uniform(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
-    (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+mod batches;
+use batches::{batch, uniform};
+
+/// The device of `DTSIL_BENCH_DEVICE` (default: the CPU backend), opened.
+fn bench_device() -> (ComputeDevice, OpenedDevice) {
+    let name = std::env::var("DTSIL_BENCH_DEVICE").unwrap_or_else(|_| "cpu".into());
+    let device: ComputeDevice = name.parse().unwrap_or_else(|e| panic!("{e}"));
+    let opened = device.open().unwrap_or_else(|e| panic!("{e}"));
+    eprintln!("benchmarking on {}", opened.name);
+    (device, opened)
 }
 
-/// B sequences of T steps whose demo chunk switches (with a reset) every 8 steps, as the
-/// actors' chunking produces.
-fn batch(c: &PolicyConfig, b: usize, t: usize, rng: &mut ChaCha8Rng) -> SequenceBatch {
-    let (l, f) = (c.demo_len, c.feature_dim);
-    let mut demo_features = Vec::with_capacity(b * t * l * f);
-    let mut reset = Vec::with_capacity(b * t);
-    for _ in 0..b {
-        let mut chunk = uniform(rng, l * f);
-        for step in 0..t {
-            if step % 8 == 0 && step > 0 {
-                chunk = uniform(rng, l * f);
-            }
-            demo_features.extend_from_slice(&chunk);
-            reset.push(step % 8 == 0);
-        }
+/// A group's name: as it always was on the CPU, with the device's name after `@` elsewhere.
+fn group_name(base: &str, device: ComputeDevice) -> String {
+    match device {
+        ComputeDevice::Cpu => base.to_owned(),
+        other => format!("{base}@{}", other.as_str()),
     }
-    SequenceBatch {
-        b,
-        t,
-        demo_features,
-        features: uniform(rng, b * t * f),
-        frames: (0..b * t * c.observation.map_or(0, |o| o.len()))
-            .map(|_| rng.random())
-            .collect(),
-        reset,
-        h0: vec![0.0; b * c.hidden],
-        actions: (0..b * t)
-            .map(|_| rng.random_range(0..c.n_actions() as u32))
-            .collect(),
-        action_vectors: Vec::new(),
-        mask: vec![1.0; b * t],
+}
+
+/// The gradient-shard counts to time: 1 and 2 on the CPU, 1 on a device.
+fn shard_counts(device: ComputeDevice) -> &'static [usize] {
+    match device {
+        ComputeDevice::Cpu => &[1, 2],
+        _ => &[1],
     }
 }
 
 fn inference(cr: &mut Criterion) {
+    let (device, opened) = bench_device();
     let c = PolicyConfig::categorical(5, 5);
-    let inf = Inference::new(&c, 1);
+    let mut inf = Inference::new(&c, 1);
+    inf.to_device(&opened);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let chunk = uniform(&mut rng, c.demo_len * c.feature_dim);
-    cr.bench_function("encode_demo/1 chunk", |b| {
+    cr.bench_function(&group_name("encode_demo/1 chunk", device), |b| {
         b.iter(|| black_box(inf.encode_demo(black_box(&chunk), 1)))
     });
     let enc = inf.encode_demo(&chunk, 1);
-    let mut group = cr.benchmark_group("inference_step");
+    let mut group = cr.benchmark_group(group_name("inference_step", device));
     for k in [1usize, 16, 64] {
         let demo = enc.repeat(k);
         let h = uniform(&mut rng, k * c.hidden);
@@ -71,8 +67,10 @@ fn inference(cr: &mut Criterion) {
 }
 
 fn training(cr: &mut Criterion) {
+    let (device, opened) = bench_device();
     let c = PolicyConfig::categorical(5, 5);
     let mut trainer = Trainer::new(&c, 1, PpoHyper::default());
+    trainer.to_device(&opened);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let ppo = batch(&c, 32, 32, &mut rng);
     let n = 32 * 32;
@@ -89,15 +87,16 @@ fn training(cr: &mut Criterion) {
     // gradient shards.
     let kdt = PolicyConfig::categorical(3, 5);
     let mut learner = Trainer::new(&kdt, 1, PpoHyper::default());
+    learner.to_device(&opened);
     let sl_small = batch(&kdt, 32, 8, &mut rng);
-    let mut group = cr.benchmark_group("train_step");
+    let mut group = cr.benchmark_group(group_name("train_step", device));
     group.sample_size(10);
-    for (b, t, shards) in [
-        (8usize, 32usize, 1usize),
-        (8, 32, 2),
-        (32, 32, 1),
-        (32, 32, 2),
-    ] {
+    let shapes = [8usize, 32].into_iter().flat_map(|b| {
+        shard_counts(device)
+            .iter()
+            .map(move |&shards| (b, 32usize, shards))
+    });
+    for (b, t, shards) in shapes {
         learner.set_shards(shards);
         let ppo_kdt = batch(&kdt, b, t, &mut rng);
         let targets_kdt = PpoTargets {
@@ -127,6 +126,7 @@ fn training(cr: &mut Criterion) {
     group.bench_function("weights", |b| b.iter(|| black_box(trainer.weights())));
     let bytes = trainer.weights();
     let mut inf = Inference::new(&c, 3);
+    inf.to_device(&opened);
     group.bench_function("load_weights", |b| {
         b.iter(|| inf.load_weights(black_box(&bytes)).unwrap())
     });
@@ -136,11 +136,13 @@ fn training(cr: &mut Criterion) {
 /// The pixel policy at Atari's shapes: 6 embedding features, 18 actions, 84 × 84 × 4 frames
 /// through the convolutional torso.
 fn pixel_policy(cr: &mut Criterion) {
+    let (device, opened) = bench_device();
     let c = PolicyConfig::categorical(6, 18).with_observation(Observation::ATARI);
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let mut group = cr.benchmark_group("pixel_policy");
+    let mut group = cr.benchmark_group(group_name("pixel_policy", device));
     group.sample_size(10);
-    let inf = Inference::new(&c, 1);
+    let mut inf = Inference::new(&c, 1);
+    inf.to_device(&opened);
     let chunk = uniform(&mut rng, c.demo_len * c.feature_dim);
     let k = 16;
     let demo = inf.encode_demo(&chunk, 1).repeat(k);
@@ -155,6 +157,7 @@ fn pixel_policy(cr: &mut Criterion) {
         b.iter(|| inf.step_frames_into(&demo, &h, &x, black_box(&frames), k, &mut out))
     });
     let mut trainer = Trainer::new(&c, 1, PpoHyper::default());
+    trainer.to_device(&opened);
     let (b, t) = (8, 32);
     let ppo = batch(&c, b, t, &mut rng);
     let sl = batch(&c, 32, 8, &mut rng);
@@ -166,7 +169,7 @@ fn pixel_policy(cr: &mut Criterion) {
         behaviour_weights: Vec::new(),
     };
     group.throughput(Throughput::Elements((b * t) as u64));
-    for shards in [1, 2] {
+    for &shards in shard_counts(device) {
         trainer.set_shards(shards);
         group.bench_function(
             format!("montezuma ppo {b}x{t} + sl 32x8, {shards} shards"),

@@ -11,9 +11,25 @@ use crate::attention_kernel::{AttentionOps, ChunkIndex};
 /// demo chunk and `[L, n, H]` position-major (position i of chunk c at i·n + c, as the demo
 /// GRU produces them); row r of `query` `[rows, H]` holds W2·h_t + b and attends over chunk
 /// `chunks[r]`; `v` is `[H, 1]`. Returns the context c_t `[rows, H]` and the weights α
-/// `[rows, L]` (the weights carry no gradient). One operation with a hand-written backward
-/// pass ([`crate::attention_kernel`]).
+/// `[rows, L]` (the weights carry no gradient). On the CPU backend one operation with a
+/// hand-written backward pass ([`crate::attention_kernel`]); on a device the same equations
+/// composed from burn operations ([`crate::composed::bahdanau`]).
 pub(crate) fn bahdanau(
+    keys: Tensor<3>,
+    values: Tensor<3>,
+    chunks: &ChunkIndex,
+    query: Tensor<2>,
+    v: Tensor<2>,
+) -> (Tensor<2>, Tensor<2>) {
+    if crate::backend::on_host(&keys.device()) {
+        bahdanau_kernel(keys, values, chunks, query, v)
+    } else {
+        crate::composed::bahdanau(keys, values, chunks, query, v)
+    }
+}
+
+/// [`bahdanau`] as the host kernel, on the CPU backend.
+fn bahdanau_kernel(
     keys: Tensor<3>,
     values: Tensor<3>,
     chunks: &ChunkIndex,

@@ -56,7 +56,8 @@ impl ChunkIndex {
         self.0.len()
     }
 
-    fn chunk(&self, row: usize) -> usize {
+    /// The chunk row `row` reads.
+    pub fn chunk(&self, row: usize) -> usize {
         self.0[row] as usize
     }
 }

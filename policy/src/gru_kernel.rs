@@ -61,7 +61,8 @@ impl Resets {
         self.0.len()
     }
 
-    fn step(&self, t: usize) -> Option<&[f32]> {
+    /// The factors before step `t`, or `None` where no sequence resets there.
+    pub fn step(&self, t: usize) -> Option<&[f32]> {
         self.0[t].as_deref()
     }
 }
@@ -134,7 +135,8 @@ impl<B: HostRead, C: CheckpointStrategy> GruOps for Autodiff<B, C> {
 }
 
 /// The GRU over a whole sequence (see [`GruOps::gru_sequence`]) on any backend's tensors,
-/// differentiable when they are.
+/// differentiable when they are: this kernel on the CPU backend, the same equations composed
+/// from burn operations ([`crate::composed::gru_sequence`]) on a device.
 pub(crate) fn gru_sequence(
     gx: Tensor<2>,
     h0: Tensor<2>,
@@ -142,6 +144,9 @@ pub(crate) fn gru_sequence(
     bh: Tensor<2>,
     keep: Resets,
 ) -> Tensor<2> {
+    if !crate::backend::on_host(&gx.device()) {
+        return crate::composed::gru_sequence(gx, h0, wh, bh, &keep);
+    }
     Tensor::from_dispatch(<Dispatch as GruOps>::gru_sequence(
         gx.into_dispatch(),
         h0.into_dispatch(),

@@ -3,7 +3,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::{
-    PolicyConfig, PolicyError, backend,
+    OpenedDevice, PolicyConfig, PolicyError, backend,
     network::{self, DemoEncoding, Net},
     torso, weights,
 };
@@ -76,6 +76,19 @@ impl Inference {
         let net = Net::from_values(&config, values, &self.device);
         *self = Inference::with_net(config, self.device.clone(), net);
         Ok(())
+    }
+
+    /// Moves the weights to `device`: the steps compute there from now on (one upload of the
+    /// inputs and one read-back of the outputs per step). The actors infer on the CPU;
+    /// `cargo bench -p policy` measures the step on a device.
+    pub fn to_device(&mut self, device: &OpenedDevice) {
+        if device.device == self.device {
+            return;
+        }
+        let device = device.device.clone();
+        let tensors = self.net.tensors().into_iter().map(|t| t.to_device(&device));
+        self.net = Net::from_tensors(self.net.layout(), tensors.collect());
+        self.device = device;
     }
 
     /// The network's configuration.

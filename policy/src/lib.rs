@@ -11,7 +11,8 @@
 //! and value. A pixel policy (Atari) adds the Nature-DQN torso's 512 features of the
 //! stacked frames o_t to the head's input.
 //!
-//! The backend is burn's flex CPU backend; feature `ndarray` selects ndarray instead.
+//! The backend is burn's flex CPU backend; feature `ndarray` selects ndarray instead. The
+//! learner may train on a GPU instead ([`ComputeDevice`], features `wgpu` and `cuda`).
 
 #![warn(missing_docs)]
 
@@ -22,7 +23,13 @@ mod attention;
 mod backend;
 mod batch;
 mod categorical;
+mod composed;
 mod config;
+#[cfg(all(test, feature = "wgpu"))]
+mod device_tests;
+// The device tests include the benches' batch helpers, which name the crate `policy`.
+#[cfg(all(test, feature = "wgpu"))]
+extern crate self as policy;
 mod distribution;
 mod error;
 mod gaussian;
@@ -42,6 +49,7 @@ mod torso;
 mod train;
 mod weights;
 
+pub use backend::{ComputeDevice, DeviceError, OpenedDevice};
 pub use batch::{
     Objectives, PpoHyper, PpoTargets, SequenceBatch, SilHyper, SilTargets, TrainStats,
 };

@@ -8,7 +8,7 @@
 //! `[filters, channels·k·k]` is reshaped to burn's `[filters, channels, k, k]` at use.
 
 use burn::tensor::{
-    Device, Tensor, TensorData, activation::relu, module::conv2d, ops::ConvOptions,
+    Device, Int, Tensor, TensorData, activation::relu, module::conv2d, ops::ConvOptions,
 };
 
 use crate::{Observation, network::Linear};
@@ -146,7 +146,9 @@ impl Torso {
     }
 }
 
-/// `n` stacked observations of shape `o`, 8-bit, as the torso's input `[n, C, H, W]`.
+/// `n` stacked observations of shape `o`, 8-bit, as the torso's input `[n, C, H, W]` in
+/// [0, 1]. On the CPU they are scaled in place; to a device they cross as bytes, a quarter
+/// of the floats' size, and are scaled there ([`device_pixels`]).
 ///
 /// # Panics
 /// If `frames` does not hold `n` observations.
@@ -156,11 +158,41 @@ pub(crate) fn pixels(frames: &[u8], n: usize, o: &Observation, device: &Device) 
         n * o.len(),
         "frames must be n × channels × height × width bytes"
     );
+    let shape = [n, o.channels, o.height, o.width];
+    if !crate::backend::on_host(device) {
+        return device_pixels(frames, device).reshape(shape);
+    }
     let scaled: Vec<f32> = frames.iter().map(|&p| f32::from(p) / 255.0).collect();
-    Tensor::from_data(
-        TensorData::new(scaled, [n, o.channels, o.height, o.width]),
-        device,
-    )
+    Tensor::from_data(TensorData::new(scaled, shape), device)
+}
+
+/// Bytes scaled to [0, 1] on `device`, the same values as on the host. They travel four to
+/// a 32-bit word and are unpacked there by shifts: burn's wgpu runtime uploads an 8-bit
+/// tensor but cannot cast one to floats (its shader fails to compile on Vulkan).
+fn device_pixels(frames: &[u8], device: &Device) -> Tensor<1> {
+    let words: Vec<i32> = frames
+        .chunks(4)
+        .map(|c| {
+            let mut word = [0u8; 4];
+            word[..c.len()].copy_from_slice(c);
+            i32::from_le_bytes(word)
+        })
+        .collect();
+    let count = words.len();
+    let words = Tensor::<1, Int>::from_data(TensorData::new(words, [count]), device);
+    let bytes: Vec<Tensor<1, Int>> = (0..4)
+        .map(|k| {
+            words
+                .clone()
+                .bitwise_right_shift_scalar(8 * k)
+                .bitwise_and_scalar(255)
+        })
+        .collect();
+    Tensor::stack::<2>(bytes, 1)
+        .reshape([4 * count])
+        .narrow(0, 0, frames.len())
+        .float()
+        .div_scalar(255.0)
 }
 
 #[cfg(test)]

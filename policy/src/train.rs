@@ -5,8 +5,8 @@ use std::collections::HashMap;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use crate::{
-    Objectives, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch, SilHyper,
-    SilTargets, TrainStats,
+    Objectives, OpenedDevice, PolicyConfig, PolicyError, PpoHyper, PpoTargets, SequenceBatch,
+    SilHyper, SilTargets, TrainStats,
     adam::Adam,
     backend,
     batch::shard_ranges,
@@ -58,6 +58,23 @@ impl Trainer {
             shards: 1,
             sil: SilHyper::default(),
         }
+    }
+
+    /// Moves the parameters and the optimiser state to `device`: the training steps run
+    /// there from now on. Weights and checkpoints read back the same on any device.
+    pub fn to_device(&mut self, device: &OpenedDevice) {
+        if device.device == self.device {
+            return;
+        }
+        let device = device.device.clone();
+        let moved = |v: Vec<Tensor<2>>| -> Vec<Tensor<2>> {
+            v.into_iter().map(|t| t.to_device(&device)).collect()
+        };
+        self.net = Net::from_tensors(self.net.layout(), moved(self.net.tensors()));
+        self.adam.m = moved(std::mem::take(&mut self.adam.m));
+        self.adam.v = moved(std::mem::take(&mut self.adam.v));
+        self.autodiff = device.clone().autodiff();
+        self.device = device;
     }
 
     /// The network's configuration.
@@ -119,9 +136,32 @@ impl Trainer {
     /// If a batch's vectors do not match its `b`, `t` and the configuration, or a real step's
     /// action is out of range.
     pub fn step_with(&mut self, objectives: Objectives) -> TrainStats {
+        let Some((mut stats, grads)) = self.gradients(objectives) else {
+            return TrainStats::default();
+        };
+        let hyper = &self.hyper;
+        let norm = Adam::global_norm(&grads);
+        stats.grad_norm = norm;
+        let scale = if norm.is_finite() && norm > hyper.max_grad_norm {
+            hyper.max_grad_norm / norm
+        } else {
+            1.0
+        };
+        let params = self.net.tensors();
+        self.net = Net::from_tensors(
+            self.net.layout(),
+            self.adam.step(params, grads, hyper.lr, scale),
+        );
+        stats
+    }
+
+    /// [`Trainer::step_with`]'s statistics (all but the gradient norm) and the loss's
+    /// gradients in storage order, summed over the shards, without the optimiser step;
+    /// `None` with no batch.
+    fn gradients(&self, objectives: Objectives) -> Option<(TrainStats, Vec<Tensor<2>>)> {
         let Objectives { ppo, sl, beta, sil } = objectives;
         if ppo.is_none() && sl.is_none() && sil.is_none() {
-            return TrainStats::default();
+            return None;
         }
         let c = self.config;
         let count = |b: &SequenceBatch| b.mask.iter().sum::<f32>().max(1.0);
@@ -222,20 +262,14 @@ impl Trainer {
         }
         stats.approx_kl = kl / counts.ppo;
         stats.clip_fraction = clipped / counts.ppo;
-        let grads = grads.expect("at least one shard");
-        let norm = Adam::global_norm(&grads);
-        stats.grad_norm = norm;
-        let scale = if norm.is_finite() && norm > hyper.max_grad_norm {
-            hyper.max_grad_norm / norm
-        } else {
-            1.0
-        };
-        let params = self.net.tensors();
-        self.net = Net::from_tensors(
-            self.net.layout(),
-            self.adam.step(params, grads, hyper.lr, scale),
-        );
-        stats
+        Some((stats, grads.expect("at least one shard")))
+    }
+
+    /// [`Trainer::gradients`] as host values, for comparing devices.
+    #[cfg(all(test, feature = "wgpu"))]
+    pub(crate) fn gradient_values(&self, objectives: Objectives) -> (TrainStats, Vec<Vec<f32>>) {
+        let (stats, grads) = self.gradients(objectives).expect("a batch");
+        (stats, grads.into_iter().map(network::to_vec).collect())
     }
 
     /// The head's policy outputs (B × T × A: logits, or a Gaussian's means) and values

@@ -36,6 +36,9 @@ pub enum SupervisorError {
         count: usize,
         total: usize,
     },
+    /// The config's `learner.device` cannot be used (the learner said why).
+    #[error("{why}")]
+    Device { why: String },
     /// A member binary is not next to `dtsil-run`.
     #[error(
         "{} is missing or not executable: build the binaries with `cargo build --release --workspace --bins`",

@@ -5,7 +5,7 @@
 
 use crate::members::Role;
 use crate::{Plan, SupervisorError};
-use experiment::config::ExperimentConfig;
+use experiment::config::{ExperimentConfig, LearnerDevice};
 use protocol::framed::{self, FrameError};
 use protocol::run_folder::{self, CHECKPOINT_MAGIC, CHECKPOINT_VERSION};
 use std::os::unix::fs::PermissionsExt;
@@ -18,6 +18,9 @@ pub(crate) fn check(plan: &Plan) -> Result<String, SupervisorError> {
     check_env(&plan.config)?;
     check_demos(plan.demos.as_deref())?;
     check_binaries(&plan.bin_dir, plan.cluster.is_some())?;
+    if !matches!(plan.cluster, Some(crate::Cluster::Join { .. })) {
+        check_device(plan)?;
+    }
     check_checkpoint(&plan.run_dir)?;
     Ok(text)
 }
@@ -79,6 +82,47 @@ fn check_demos(demos: Option<&Path>) -> Result<(), SupervisorError> {
         }),
         _ => Ok(()),
     }
+}
+
+/// The learner's device opens: the learner binary itself is asked (`--check-device`), for
+/// it, not this one, was built with or without the device's feature. The CPU needs no
+/// asking.
+fn check_device(plan: &Plan) -> Result<(), SupervisorError> {
+    let device = plan.config.learner.device;
+    if device == LearnerDevice::Cpu {
+        return Ok(());
+    }
+    let learner = plan.bin_dir.join(Role::BINARIES[1]);
+    let output = std::process::Command::new(&learner)
+        .args([
+            "--run",
+            plan.run.as_str(),
+            "--check-device",
+            device.as_str(),
+        ])
+        .output()
+        .map_err(|e| SupervisorError::Device {
+            why: format!("cannot run {} --check-device: {e}", learner.display()),
+        })?;
+    if output.status.success() {
+        let name = String::from_utf8_lossy(&output.stdout);
+        tracing::info!("the learner trains on {}", name.trim());
+        return Ok(());
+    }
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let why = stderr
+        .lines()
+        .rev()
+        .find(|line| !line.trim().is_empty())
+        .map(|line| line.trim().trim_start_matches("error: ").to_owned())
+        .unwrap_or_else(|| {
+            format!(
+                "{} --check-device failed ({})",
+                learner.display(),
+                output.status
+            )
+        });
+    Err(SupervisorError::Device { why })
 }
 
 /// The member binaries, and the bridge's when the run spans hosts.

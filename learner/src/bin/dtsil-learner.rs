@@ -22,6 +22,10 @@ struct Cli {
     /// Continue from a checkpoint (model, optimiser, counters).
     #[arg(long, value_name = "CHECKPOINT")]
     resume: Option<PathBuf>,
+    /// Open DEVICE (as `learner.device` would), print what it is and exit: 0 when it
+    /// trains, 1 with the reason and the fix. dtsil-run asks this before a run starts.
+    #[arg(long, value_name = "DEVICE", value_parser = ["cpu", "wgpu", "cuda"])]
+    check_device: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -29,6 +33,12 @@ fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {
+        if let Some(device) = &cli.check_device {
+            let device: policy::ComputeDevice = device.parse().map_err(|e| format!("{e}"))?;
+            let opened = device.open().map_err(|e| e.to_string())?;
+            println!("{}", opened.name);
+            return Ok(());
+        }
         let config = cli.run.config.load().map_err(|e| e.to_string())?;
         let run_dir = cli
             .run_dir
