@@ -10,7 +10,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 source "$root/deploy/wheel-file.sh"
 
 icds() { ls /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json 2>/dev/null || true; }
-loader() { ldconfig -p | grep -q 'libvulkan\.so\.1'; }
+loader() { { ldconfig -p 2>/dev/null || /sbin/ldconfig -p; } | grep -q 'libvulkan\.so\.1'; }
 
 if ! loader || [[ -z "$(icds)" ]]; then
     if command -v apt-get >/dev/null && [[ "$(id -u)" == 0 ]]; then
