@@ -10,7 +10,13 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 source "$root/deploy/wheel-file.sh"
 
 icds() { ls /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json 2>/dev/null || true; }
-loader() { { ldconfig -p 2>/dev/null || /sbin/ldconfig -p; } | grep -q 'libvulkan\.so\.1'; }
+# The cache listing read whole, not piped into `grep -q` (which, under pipefail, can fail
+# the pipe by closing it early).
+loader() {
+    local libs
+    libs="$({ ldconfig -p || /sbin/ldconfig -p; } 2>/dev/null)"
+    [[ "$libs" == *libvulkan.so.1* ]]
+}
 
 if ! loader || [[ -z "$(icds)" ]]; then
     if command -v apt-get >/dev/null && [[ "$(id -u)" == 0 ]]; then
