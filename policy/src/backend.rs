@@ -184,8 +184,14 @@ fn describe(device: &Device) -> String {
 }
 
 /// Runs `f`, turning a panic into its message without printing it: burn's runtimes panic
-/// where a driver or adapter is missing, and the caller reports that as one line.
+/// where a driver or adapter is missing, and the caller reports that as one line. The panic
+/// hook is the process's: one call at a time swaps it, so that two threads opening devices
+/// at once cannot leave the silent one in place.
 fn quietly<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    static SWAPPING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = SWAPPING
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
     // Nothing `f` touches is used again after a panic but the message.
