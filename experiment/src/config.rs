@@ -373,7 +373,7 @@ pub struct LearnerConfig {
 /// `learner.device`: the CPU backend (the default, and what the actors infer on), or a GPU
 /// through burn's wgpu runtime (Vulkan, Metal, DX12) or CUDA runtime, each needing a
 /// `dtsil-learner` built with the feature of that name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum LearnerDevice {
     #[default]

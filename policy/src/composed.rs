@@ -7,7 +7,7 @@
 //! composition (its kernel fusion merges the element-wise runs). On the CPU the kernels stay:
 //! there the composed form is the slower one (see the kernels' module documentation). The two
 //! forms are tested against each other, values and gradients, on the CPU backend here and on
-//! wgpu in [`crate::device`]'s tests.
+//! wgpu in `policy/src/device_tests.rs`.
 
 use burn::tensor::{
     Int, Tensor, TensorData,
@@ -94,8 +94,8 @@ pub(crate) fn bahdanau(
 
 #[cfg(test)]
 pub(crate) mod tests {
-    //! The composed forms against the kernels on the CPU backend; [`crate::device`]'s tests
-    //! run the same comparison with the composed forms on wgpu.
+    //! The composed forms against the kernels on the CPU backend; `policy/src/device_tests.rs`
+    //! runs the same comparison with the composed forms on wgpu.
 
     use super::*;
     use crate::backend;
@@ -181,23 +181,18 @@ pub(crate) mod tests {
         let query = Tensor::<2>::from_data(random(&mut rng, &[rows, h], 2.0), &ad).require_grad();
         let v = Tensor::<2>::from_data(random(&mut rng, &[h, 1], 3.0), &ad).require_grad();
         let weights = Tensor::<2>::from_data(random(&mut rng, &[rows, h], 1.0), &ad);
-        let (context, alpha) = if routed {
-            crate::attention::bahdanau(
-                keys.clone(),
-                vals.clone(),
-                &chunks,
-                query.clone(),
-                v.clone(),
-            )
+        let attend = if routed {
+            crate::attention::bahdanau
         } else {
-            bahdanau(
-                keys.clone(),
-                vals.clone(),
-                &chunks,
-                query.clone(),
-                v.clone(),
-            )
+            bahdanau
         };
+        let (context, alpha) = attend(
+            keys.clone(),
+            vals.clone(),
+            &chunks,
+            query.clone(),
+            v.clone(),
+        );
         let grads = (context.clone() * weights).sum().backward();
         let mut out = vec![values(context), values(alpha)];
         out.push(values(keys.grad(&grads).expect("a gradient")));

@@ -85,10 +85,8 @@ impl Inference {
         if device.device == self.device {
             return;
         }
-        let device = device.device.clone();
-        let tensors = self.net.tensors().into_iter().map(|t| t.to_device(&device));
-        self.net = Net::from_tensors(self.net.layout(), tensors.collect());
-        self.device = device;
+        self.net = self.net.to_device(&device.device);
+        self.device = device.device.clone();
     }
 
     /// The network's configuration.

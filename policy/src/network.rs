@@ -273,6 +273,17 @@ impl Net {
         self.tensors().into_iter().map(to_vec).collect()
     }
 
+    /// The same parameters on `device`.
+    pub fn to_device(&self, device: &Device) -> Net {
+        Net::from_tensors(
+            self.layout(),
+            self.tensors()
+                .into_iter()
+                .map(|t| t.to_device(device))
+                .collect(),
+        )
+    }
+
     /// The same parameters as gradient-tracked leaves on the autodiff backend.
     pub fn to_autodiff_leaves(&self) -> Net {
         Net::from_tensors(

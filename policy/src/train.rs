@@ -67,12 +67,10 @@ impl Trainer {
             return;
         }
         let device = device.device.clone();
-        let moved = |v: Vec<Tensor<2>>| -> Vec<Tensor<2>> {
-            v.into_iter().map(|t| t.to_device(&device)).collect()
-        };
-        self.net = Net::from_tensors(self.net.layout(), moved(self.net.tensors()));
-        self.adam.m = moved(std::mem::take(&mut self.adam.m));
-        self.adam.v = moved(std::mem::take(&mut self.adam.v));
+        let moved = |v: &[Tensor<2>]| v.iter().map(|t| t.clone().to_device(&device)).collect();
+        self.net = self.net.to_device(&device);
+        self.adam.m = moved(&self.adam.m);
+        self.adam.v = moved(&self.adam.v);
         self.autodiff = device.clone().autodiff();
         self.device = device;
     }

@@ -477,6 +477,10 @@ pub fn small_kdt_args(run: &str, dir: &Path) -> Vec<String> {
 
 /// `dtsil-run`'s arguments for a Key-Door-Treasure run `run` with two actors in folder `dir`,
 /// on the config's own settings (its budget and target).
+/// Key-Door-Treasure's best route (return 8) from the map's start, as a demonstrations file.
+pub const KDT_BEST: &str =
+    r#"[{"actions": [0,0,0,0,0,0,0,0,0,3,3,3,3,3,1,1,1,3,3,3,3,3,3,0,0,0,3,3]}]"#;
+
 pub fn kdt_args(run: &str, dir: &Path) -> Vec<String> {
     let dir = dir.to_str().unwrap();
     let head = [

@@ -28,10 +28,6 @@ fn a_learner_device_that_is_not_there_is_one_line_and_nothing_starts() {
     assert!(leftover_ipc_files(&run).is_empty(), "a member started");
 }
 
-/// Key-Door-Treasure's best route (return 8) from the map's start.
-const KDT_BEST: &str =
-    r#"[{"actions": [0,0,0,0,0,0,0,0,0,3,3,3,3,3,1,1,1,3,3,3,3,3,3,0,0,0,3,3]}]"#;
-
 /// Env steps within which the run must reach its target: on the CPU this run (seed 0) took
 /// 39,472 (40 updates), on lavapipe 66,117 (65 updates, 537 s); the bound leaves three times
 /// the slower.
@@ -40,8 +36,7 @@ const WGPU_RUN_BOUND: u64 = 200_000;
 /// Key-Door-Treasure with the learner on wgpu, one gradient shard (a device takes the whole
 /// minibatch at once), from the best route as a demonstration and without the warm-up's
 /// random starts, so that the run is short: the policy the device trains must learn to
-/// follow the route until the last 40 episodes average the target. On lavapipe an update
-/// takes about 9 s, 50 times the CPU's.
+/// follow the route until the last 40 episodes average the target.
 #[test]
 #[cfg_attr(
     not(feature = "wgpu"),

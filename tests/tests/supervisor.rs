@@ -98,10 +98,6 @@ fn member_logs_hold_no_terminal_colour_codes() {
     assert!(left.is_empty(), "left running: {left}");
 }
 
-/// Key-Door-Treasure's best route (return 8) from the map's start, as a demonstrations file.
-const KDT_BEST: &str =
-    r#"[{"actions": [0,0,0,0,0,0,0,0,0,3,3,3,3,3,1,1,1,3,3,3,3,3,3,0,0,0,3,3]}]"#;
-
 /// The episodes of the user's demonstrations in a run's buffer log.
 fn demo_episodes(dir: &Path) -> Vec<serde_json::Value> {
     dump(dir, usize::MAX)

@@ -3,6 +3,7 @@
 
 use clap::Parser;
 use experiment::cli::RunArgs;
+use experiment::config::LearnerDevice;
 use experiment::report as cli;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -24,8 +25,8 @@ struct Cli {
     resume: Option<PathBuf>,
     /// Open DEVICE (as `learner.device` would), print what it is and exit: 0 when it
     /// trains, 1 with the reason and the fix. dtsil-run asks this before a run starts.
-    #[arg(long, value_name = "DEVICE", value_parser = ["cpu", "wgpu", "cuda"])]
-    check_device: Option<String>,
+    #[arg(long, value_name = "DEVICE", value_enum)]
+    check_device: Option<LearnerDevice>,
 }
 
 fn main() -> ExitCode {
@@ -33,9 +34,8 @@ fn main() -> ExitCode {
     cli::init_logging();
     let cli = Cli::parse();
     cli::run_main(|| {
-        if let Some(device) = &cli.check_device {
-            let device: policy::ComputeDevice = device.parse().map_err(|e| format!("{e}"))?;
-            let opened = device.open().map_err(|e| e.to_string())?;
+        if let Some(device) = cli.check_device {
+            let opened = learner::learner::open_device(device).map_err(|e| e.to_string())?;
             println!("{}", opened.name);
             return Ok(());
         }
