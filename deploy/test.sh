@@ -2,8 +2,8 @@
 # The test suite: formatting, lints, the binaries the process tests start, all tests; then
 # the simulators: the MuJoCo point mazes (on the library deploy/fetch-mujoco.sh puts in
 # .cache/) and Atari Montezuma's Revenge (ALE built by ale-sys with cmake, the ROM from
-# deploy/fetch-atari.sh), envs and the actor's replay, built in a cargo run of their own so
-# that no other crate is built with a simulator. TensorBoard's reader (PyPI, into .cache/)
+# deploy/fetch-atari.sh), the envs' and the actor's tests of them, built in a cargo run of
+# their own so that the other tests' binaries run without a simulator. TensorBoard's reader (PyPI, into .cache/)
 # checks the learner's event files. The binaries and tests are built with the learner's wgpu
 # backend, which runs on a Vulkan driver (Mesa's lavapipe, on the CPU, where there is no
 # GPU: deploy/fetch-vulkan.sh); the CUDA backend is linted, not run. At the end, nothing the
@@ -20,7 +20,15 @@ shm_before="$(mktemp)"
 trap 'rm -f "$shm_before"' EXIT
 ls /dev/shm | grep '^dtsil_' | sort >"$shm_before" || true
 wgpu=(--features integration-tests/wgpu)
-simulators=(-p envs -p actor --features actor/mujoco,actor/atari)
+# The simulators' runs select the whole workspace, as the others do, so that cargo resolves
+# the dependencies' features alike and reuses their builds (burn's above all) rather than
+# compiling them again for two packages; `--test` then picks the envs' and the actor's
+# integration tests, where the simulators are tested (their unit tests have no simulator).
+simulators=(--workspace --features integration-tests/wgpu,actor/mujoco,actor/atari)
+simulator_tests=()
+for test in envs/tests/*.rs actor/tests/*.rs; do
+    simulator_tests+=(--test "$(basename "$test" .rs)")
+done
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets "${wgpu[@]}" -- -D warnings
 # The CUDA backend is linted without a GPU or the CUDA toolkit (cudarc loads the driver at
@@ -33,7 +41,7 @@ cargo clippy "${simulators[@]}" --all-targets -- -D warnings
 # then builds nothing again, where a plain `--bins` build would be rebuilt for the tests.
 cargo build --workspace --bins --tests "${wgpu[@]}"
 cargo test --workspace "${wgpu[@]}"
-cargo test "${simulators[@]}"
+cargo test "${simulators[@]}" "${simulator_tests[@]}"
 # The maps against their shared definitions, where those lie beside the repository.
 if [[ -d ../shared/envs ]]; then
     cargo test -p envs --test domains -- --ignored the_embedded_maps_equal_the_shared_definitions

@@ -3,6 +3,7 @@
 
 pub mod buffer;
 pub mod core;
+pub mod departures;
 pub mod hosts;
 pub mod jsonl;
 pub mod ledger;

@@ -268,22 +268,29 @@ fn for_each_record(
 /// Reads the episodes of the log in `dir` without changing anything (up to `limit`); a
 /// damaged tail is reported as a warning and left alone.
 pub fn read_log(dir: &Path, limit: usize) -> Result<Vec<Episode>, PersistError> {
-    let path = dir.join(LOG_FILE);
-    let bytes = fs::read(&path).map_err(read_error("read episode log", &path))?;
-    check_log_header(&path, &bytes)?;
     let mut episodes = Vec::new();
-    let (_, damage) = for_each_record(&bytes, LOG_HEADER_LEN as usize, |ep| {
+    for_each_logged(dir, |ep| {
         if episodes.len() < limit {
             episodes.push(ep);
         }
-    });
+    })?;
+    Ok(episodes)
+}
+
+/// Hands each episode of the log in `dir` to `take`, in the order the buffer took them,
+/// without keeping them; a damaged tail is reported as a warning and left alone.
+pub fn for_each_logged(dir: &Path, take: impl FnMut(Episode)) -> Result<(), PersistError> {
+    let path = dir.join(LOG_FILE);
+    let bytes = fs::read(&path).map_err(read_error("read episode log", &path))?;
+    check_log_header(&path, &bytes)?;
+    let (_, damage) = for_each_record(&bytes, LOG_HEADER_LEN as usize, take);
     if let Some(reason) = damage {
         tracing::warn!(
             "episode log {}: {reason}; read the records before it",
             path.display()
         );
     }
-    Ok(episodes)
+    Ok(())
 }
 
 /// One log record: (episode, bytes used), or why the bytes are not a whole, intact record.

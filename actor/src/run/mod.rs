@@ -1,14 +1,13 @@
-//! The actor process: demonstrations followed (Eq. 1, §4.1), episodes and rollouts sent.
+//! The actor process: demonstrations followed (Eq. 1, §4.1, by `experiment::follow`),
+//! episodes and rollouts sent.
 //!
 //! - [`worker`]: the process, as setup, step and round;
-//! - [`follower`]: following a demonstration chunk by chunk, Eq. 1's reward;
 //! - [`slot`]: one env and everything that follows it through an episode;
 //! - [`inputs`]: the envs' inputs for one batched forward pass, actions drawn from it;
 //! - [`weights`]: waiting for the learner's weights, async mode's staleness bound;
 //! - `link`, [`outbox`]: the buffer service, and finished episodes kept until it has them.
 
 pub mod error;
-pub mod follower;
 pub mod inputs;
 mod link;
 pub mod outbox;

@@ -1,8 +1,8 @@
 //! One env of an actor process with everything that follows it through an episode: its RNG,
 //! its demonstration, the policy's GRU state, the episode and the rollout segment so far.
 
-use super::follower::{DemoFollower, FollowRules};
 use envs::Env;
+use experiment::follow::{DemoFollower, FollowRules};
 use protocol::{Action, DemoMode, Embedding, Episode, EpisodeHeader, RolloutSegment, Step};
 use rand_chacha::ChaCha8Rng;
 

@@ -7,7 +7,6 @@
 //! [`Actor::stop`]; a round is `rollout_len` calls of [`Actor::step`].
 
 use super::error::ActorError;
-use super::follower::FollowRules;
 use super::inputs::{BatchInputs, draw_action};
 use super::link::{BufferLink, DemoReply, Flow};
 use super::outbox::{Outbox, RESEND_AFTER};
@@ -15,6 +14,7 @@ use super::slot::{Mode, Slot};
 use super::weights::{staleness_bound, wait_for_weights};
 use envs::{ActionSpace, EnvFiles, make_env_from};
 use experiment::config::ExperimentConfig;
+use experiment::follow::FollowRules;
 use experiment::seed::{self, stream};
 use ipc::{Endpoint, FramesSender, IpcError, RolloutSender, WeightsSubscriber};
 use policy::Inference;
@@ -131,14 +131,7 @@ impl<'a> Actor<'a> {
             met: (0, first.version),
         };
         let policy_config = *policy.inference.config();
-        let rules = FollowRules {
-            delta_t: config.dtsil.delta_t,
-            m: config.dtsil.demo_len,
-            imitation_reward: config.dtsil.imitation_reward,
-            shaping: config.dtsil.reward_shaping,
-            after_demo: config.dtsil.after_demo,
-            demo_match: config.dtsil.demo_match,
-        };
+        let rules = FollowRules::of(&config.dtsil);
 
         let k = config.actors.envs;
         let mut slots = Vec::with_capacity(k);

@@ -1,9 +1,10 @@
-//! `dtsil-buffer`: the trajectory buffer as a service (`serve`), offline (`ingest`), and a
-//! loader that streams recorded episodes into a running service (`send`).
+//! `dtsil-buffer`: the trajectory buffer as a service (`serve`), offline (`ingest`), a
+//! loader that streams recorded episodes into a running service (`send`), and readers of a
+//! run's episode log (`dump`, `follow`).
 
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::core::BufferCore;
-use buffer_service::{jsonl, report, sampling, service};
+use buffer_service::{departures, jsonl, report, sampling, service};
 use clap::{Parser, Subcommand};
 use experiment::cli::{ConfigArgs, RunArgs};
 use experiment::config::ExperimentConfig;
@@ -84,6 +85,30 @@ enum Command {
         #[arg(long)]
         limit: Option<usize>,
     },
+    /// Where the last imitation episodes of a run left their demonstration: each followed
+    /// by Eq. 1 along the best trajectory to its target (the log replayed through Alg. 2),
+    /// grouped by the last demonstration index it reached, with what the demonstration and
+    /// the agent did there.
+    Follow {
+        /// The buffer's data directory (e.g. runs/RUN/buffer).
+        data_dir: PathBuf,
+        /// The run's config (e.g. runs/RUN/config.toml): Δt, m and the match rule of Eq. 1.
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// How many of the log's last imitation episodes to follow.
+        #[arg(long, default_value_t = 400)]
+        last: usize,
+        /// Read the log only up to this many env steps (the run's `env_steps` in
+        /// metrics.jsonl), to look at an earlier part of the run.
+        #[arg(long, value_name = "STEPS")]
+        before_steps: Option<u64>,
+        /// Rows of the table: the most frequent places left.
+        #[arg(long, default_value_t = 12)]
+        rows: usize,
+        /// Print one JSON object (the summary and every episode) instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Remove what a stopped run left in shared memory (after a crash, or at the end).
     Cleanup {
         #[arg(long)]
@@ -133,6 +158,33 @@ fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
                 if writeln!(out, "{}", jsonl::to_line(episode)).is_err() {
                     break;
                 }
+            }
+            Ok(())
+        }
+        Command::Follow {
+            data_dir,
+            config,
+            last,
+            before_steps,
+            rows,
+            json,
+        } => {
+            let config = config.load()?;
+            let rules = experiment::follow::FollowRules::of(&config.dtsil);
+            let (followed, counts) = departures::last_departures(
+                &data_dir,
+                rules,
+                config.actors.trained_envs(),
+                departures::Window { last, before_steps },
+            )?;
+            let summary = departures::summarize(&followed);
+            if json {
+                println!(
+                    "{}",
+                    json!({"log": counts, "summary": summary, "episodes": followed})
+                );
+            } else {
+                print!("{}", departures::text(&summary, &counts, rows));
             }
             Ok(())
         }

@@ -1,7 +1,9 @@
 //! Following a demonstration (§3.4, §4.1): the imitation reward of Eq. 1, the soft-order
-//! index u, and the chunks of m + 1 embeddings the policy sees.
+//! index u, and the chunks of m + 1 embeddings the policy sees. The actors follow their
+//! demonstrations with it, and `dtsil-buffer follow` replays it over logged episodes.
 
-pub use experiment::config::{AfterDemo, DemoMatch, RewardShaping};
+use crate::config::DtsilConfig;
+pub use crate::config::{AfterDemo, DemoMatch, RewardShaping};
 use protocol::Embedding;
 
 /// The constants of Eq. 1 and §4.1.
@@ -18,6 +20,20 @@ pub struct FollowRules {
     pub after_demo: AfterDemo,
     /// Which of several matches within Δt u advances to.
     pub demo_match: DemoMatch,
+}
+
+impl FollowRules {
+    /// The rules an experiment's `[dtsil]` section sets.
+    pub fn of(config: &DtsilConfig) -> Self {
+        Self {
+            delta_t: config.delta_t,
+            m: config.demo_len,
+            imitation_reward: config.imitation_reward,
+            shaping: config.reward_shaping,
+            after_demo: config.after_demo,
+            demo_match: config.demo_match,
+        }
+    }
 }
 
 /// What one step did to the follower.
@@ -110,6 +126,16 @@ impl DemoFollower {
             }
         }
         followed
+    }
+
+    /// u: the last demonstration index visited (`None` before the agent is on it).
+    pub fn reached(&self) -> Option<usize> {
+        usize::try_from(self.u).ok()
+    }
+
+    /// Where the chunk the policy sees starts in the demonstration.
+    pub fn chunk_start(&self) -> usize {
+        self.chunk_start
     }
 
     /// u = |g|: the whole demonstration has been visited.

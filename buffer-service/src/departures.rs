@@ -1,0 +1,509 @@
+//! Where imitation episodes leave their demonstration (`dtsil-buffer follow`): the buffer's
+//! log is replayed through Alg. 2 in the order the buffer took it, and each imitation
+//! episode is followed, step by step and by Eq. 1's rules ([`DemoFollower`]), along the
+//! demonstration it was given: the best trajectory to its target as the buffer held it when
+//! the episode came in (the actor drew it a little earlier; the two differ only where a
+//! better trajectory to that target arrived in between). The last index it reached, u, is
+//! where it left; what the agent did there, against what the demonstration did, is the
+//! question a stalled imitation asks first.
+
+use crate::buffer::TrajectoryBuffer;
+use crate::persist::{self, PersistError};
+use experiment::follow::{DemoFollower, FollowRules};
+use protocol::{Action, DemoMode, Embedding, Episode};
+use serde::Serialize;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+
+/// One imitation episode against its demonstration g = {e_0, …, e_|g|}.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Departure {
+    pub actor: u32,
+    pub env: u32,
+    pub episode: u64,
+    /// Whether the env's segments went to the learner (env < `actors.trained_envs`).
+    pub trained: bool,
+    /// |g|: the demonstration's last index.
+    pub demo_last: usize,
+    /// u at the episode's end: the last demonstration index it reached (`None`: never on it).
+    pub reached: Option<usize>,
+    /// The episode step after which u got there (`None`: the episode started there).
+    pub reached_at_step: Option<usize>,
+    pub steps: usize,
+    pub ret: f32,
+    pub completed: bool,
+    /// Where the chunk in force when the episode left starts, and whether that is where an
+    /// agent that follows the demonstration one state per step starts its chunks (multiples
+    /// of m − Δt), as Eq. 3's SL windows do.
+    pub chunk_start: usize,
+    pub chunk_aligned: bool,
+    /// The episode's chunk switches, and those to a start off the multiples of m − Δt.
+    pub chunk_switches: usize,
+    pub misaligned_switches: usize,
+    /// The actor's own u/|g| (the episode's header) equals the follower's here.
+    pub header_agrees: bool,
+    /// e^g_u, the demonstration's action from it, and the state that led to.
+    pub demo_at: Option<Embedding>,
+    pub demo_action: Option<Action>,
+    pub demo_next: Option<Embedding>,
+    /// The agent's action right after it reached u, and where it went; `None` where the
+    /// episode ended there.
+    pub agent_action: Option<Action>,
+    pub agent_next: Option<Embedding>,
+}
+
+/// What the log held and how many of its imitation episodes could be followed.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LogCounts {
+    pub episodes: u64,
+    pub imitation: u64,
+    /// Imitation episodes whose target had no entry when they came in (not followed).
+    pub without_demo: u64,
+}
+
+/// Which of a log's imitation episodes to follow.
+#[derive(Debug, Clone, Copy)]
+pub struct Window {
+    /// The last this many.
+    pub last: usize,
+    /// Among the episodes the buffer took before it had taken this many env steps (the
+    /// whole log where `None`).
+    pub before_steps: Option<u64>,
+}
+
+/// The window's imitation episodes of the log in `data_dir` (oldest first), each followed
+/// along its demonstration with `rules`.
+pub fn last_departures(
+    data_dir: &Path,
+    rules: FollowRules,
+    trained_envs: usize,
+    window: Window,
+) -> Result<(Vec<Departure>, LogCounts), PersistError> {
+    let last = window.last;
+    let mut buffer = TrajectoryBuffer::new();
+    let mut kept = VecDeque::with_capacity(last.min(1 << 16));
+    let mut counts = LogCounts::default();
+    persist::for_each_logged(data_dir, |episode| {
+        if window
+            .before_steps
+            .is_some_and(|steps| buffer.steps_ingested() >= steps)
+        {
+            return;
+        }
+        counts.episodes += 1;
+        if episode.header.demo_mode == DemoMode::Imitate {
+            counts.imitation += 1;
+            match follow(&buffer, &episode, rules, trained_envs) {
+                Some(departure) if last > 0 => {
+                    if kept.len() == last {
+                        kept.pop_front();
+                    }
+                    kept.push_back(departure);
+                }
+                Some(_) => {}
+                None => counts.without_demo += 1,
+            }
+        }
+        buffer.update(&episode);
+    })?;
+    Ok((kept.into(), counts))
+}
+
+/// Follows `episode` along the buffer's best trajectory to its demonstration target.
+pub fn follow(
+    buffer: &TrajectoryBuffer,
+    episode: &Episode,
+    rules: FollowRules,
+    trained_envs: usize,
+) -> Option<Departure> {
+    let target = episode.header.demo_target?;
+    let entry = buffer.entry_index(&target)?;
+    let demo = buffer.trajectory_embeddings(entry);
+    let (_, demo_steps) = buffer.trajectory(entry);
+    let demo_last = demo.len().saturating_sub(1);
+    let mut follower = DemoFollower::new(demo, &episode.start, rules);
+    let mut reached_at_step = None;
+    let mut departure_chunk = follower.chunk_start();
+    let sl_step = (rules.m.saturating_sub(rules.delta_t)).max(1);
+    let (mut chunk_switches, mut misaligned_switches) = (0, 0);
+    for (t, step) in episode.steps.iter().enumerate() {
+        if follower.is_complete() {
+            break;
+        }
+        let before = follower.reached();
+        let followed = follower.observe(&step.embedding, step.reward);
+        if followed.chunk_switched {
+            chunk_switches += 1;
+            misaligned_switches += usize::from(!follower.chunk_start().is_multiple_of(sl_step));
+        }
+        if follower.reached() != before {
+            reached_at_step = Some(t);
+            departure_chunk = follower.chunk_start();
+        }
+    }
+    let reached = follower.reached();
+    // What the demonstration did from e^g_u, and the agent's first step after it reached u
+    // (u's own step + 1, or the episode's first where it started on u).
+    let demo_step = reached.and_then(|u| demo_steps.get(u));
+    let agent_step = reached
+        .filter(|_| !follower.is_complete())
+        .and_then(|_| episode.steps.get(reached_at_step.map_or(0, |t| t + 1)));
+    Some(Departure {
+        actor: episode.header.actor,
+        env: episode.header.env,
+        episode: episode.header.episode,
+        trained: (episode.header.env as usize) < trained_envs,
+        demo_last,
+        reached,
+        reached_at_step,
+        steps: episode.steps.len(),
+        ret: episode.steps.iter().map(|s| s.reward).sum(),
+        completed: follower.is_complete(),
+        chunk_start: departure_chunk,
+        chunk_aligned: departure_chunk.is_multiple_of(sl_step),
+        chunk_switches,
+        misaligned_switches,
+        header_agrees: (follower.success_ratio() - episode.header.imitation_success).abs() < 1e-6,
+        demo_at: reached.and_then(|u| follower.demo().get(u)).copied(),
+        demo_action: demo_step.map(|s| s.action),
+        demo_next: demo_step.map(|s| s.embedding),
+        agent_action: agent_step.map(|s| s.action),
+        agent_next: agent_step.map(|s| s.embedding),
+    })
+}
+
+/// The departures at one demonstration index u.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stall {
+    /// u (`None`: episodes that never got onto their demonstration).
+    pub reached: Option<usize>,
+    pub episodes: usize,
+    pub mean_return: f64,
+    pub demo_at: Option<Embedding>,
+    pub demo_action: Option<Action>,
+    pub demo_next: Option<Embedding>,
+    /// The agent's actions right after u, most taken first ("end": the episode ended there).
+    pub agent_actions: Vec<(String, usize)>,
+    /// Where those actions led, most frequent first (at most three).
+    pub agent_next: Vec<(Embedding, usize)>,
+}
+
+/// The episodes of one group (the trained envs, or the envs that only act).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct GroupMeans {
+    pub episodes: usize,
+    pub completed: usize,
+    pub mean_return: f64,
+    pub mean_success: f64,
+}
+
+/// The departures summed up: where the episodes that did not complete their demonstration
+/// left it, most frequent first.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Departures {
+    pub episodes: usize,
+    pub completed: usize,
+    pub header_agrees: usize,
+    /// Of the episodes that left before the end, those whose chunk then started on a
+    /// multiple of m − Δt (where SL's windows start theirs).
+    pub left_aligned: usize,
+    /// Chunk switches of all episodes, and those off the multiples of m − Δt.
+    pub chunk_switches: usize,
+    pub misaligned_switches: usize,
+    pub trained: GroupMeans,
+    pub acting_only: GroupMeans,
+    pub stalls: Vec<Stall>,
+}
+
+/// Groups `departures` by where they left their demonstration (each stall's `demo_*` fields
+/// are those of its first episode: one demonstration, as imitation of the best has).
+pub fn summarize(departures: &[Departure]) -> Departures {
+    let mut by_index: BTreeMap<Option<usize>, Vec<&Departure>> = BTreeMap::new();
+    for d in departures.iter().filter(|d| !d.completed) {
+        by_index.entry(d.reached).or_default().push(d);
+    }
+    let mut stalls: Vec<Stall> = by_index
+        .into_iter()
+        .map(|(reached, group)| {
+            let first = group[0];
+            let mut actions: BTreeMap<String, usize> = BTreeMap::new();
+            let mut next: BTreeMap<Embedding, usize> = BTreeMap::new();
+            for d in &group {
+                let action = d.agent_action.map_or("end".into(), |a| action_text(&a));
+                *actions.entry(action).or_default() += 1;
+                if let Some(e) = d.agent_next {
+                    *next.entry(e).or_default() += 1;
+                }
+            }
+            Stall {
+                reached,
+                episodes: group.len(),
+                mean_return: mean(group.iter().map(|d| d.ret as f64)),
+                demo_at: first.demo_at,
+                demo_action: first.demo_action,
+                demo_next: first.demo_next,
+                agent_actions: most_first(actions),
+                agent_next: most_first(next).into_iter().take(3).collect(),
+            }
+        })
+        .collect();
+    stalls.sort_by(|a, b| b.episodes.cmp(&a.episodes).then(a.reached.cmp(&b.reached)));
+    Departures {
+        episodes: departures.len(),
+        completed: departures.iter().filter(|d| d.completed).count(),
+        header_agrees: departures.iter().filter(|d| d.header_agrees).count(),
+        left_aligned: departures
+            .iter()
+            .filter(|d| !d.completed && d.chunk_aligned)
+            .count(),
+        chunk_switches: departures.iter().map(|d| d.chunk_switches).sum(),
+        misaligned_switches: departures.iter().map(|d| d.misaligned_switches).sum(),
+        trained: group_means(departures.iter().filter(|d| d.trained)),
+        acting_only: group_means(departures.iter().filter(|d| !d.trained)),
+        stalls,
+    }
+}
+
+fn group_means<'a>(group: impl Iterator<Item = &'a Departure> + Clone) -> GroupMeans {
+    GroupMeans {
+        episodes: group.clone().count(),
+        completed: group.clone().filter(|d| d.completed).count(),
+        mean_return: mean(group.clone().map(|d| d.ret as f64)),
+        mean_success: mean(group.map(|d| {
+            d.reached
+                .map_or(0.0, |u| u as f64 / d.demo_last.max(1) as f64)
+        })),
+    }
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    if n == 0 { 0.0 } else { sum / n as f64 }
+}
+
+fn most_first<K: Ord>(counts: BTreeMap<K, usize>) -> Vec<(K, usize)> {
+    let mut v: Vec<_> = counts.into_iter().collect();
+    v.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
+    v
+}
+
+/// An action as the episode files write it: `3`, or `[0.5,-0.1]`.
+fn action_text(action: &Action) -> String {
+    serde_json::to_string(action).unwrap_or_default()
+}
+
+/// The summary as a table for people: the groups, then the stalls (at most `rows`).
+pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let pct = |n: usize| 100.0 * n as f64 / summary.episodes.max(1) as f64;
+    let _ = writeln!(
+        out,
+        "{} imitation episodes followed (the last of {} in a log of {}; {} without an entry for their target)",
+        summary.episodes, counts.imitation, counts.episodes, counts.without_demo
+    );
+    let _ = writeln!(
+        out,
+        "completed their demonstration: {} ({:.1}%); the actor's success ratio agrees with the follower's in {} of {}",
+        summary.completed,
+        pct(summary.completed),
+        summary.header_agrees,
+        summary.episodes
+    );
+    let left = summary.episodes - summary.completed;
+    let _ = writeln!(
+        out,
+        "chunk switches off the multiples of m - Δt (where SL's windows start): {} of {}; of the {left} that left before the end, {} did so in a chunk on one",
+        summary.misaligned_switches, summary.chunk_switches, summary.left_aligned
+    );
+    for (name, g) in [
+        ("trained envs", &summary.trained),
+        ("acting-only envs", &summary.acting_only),
+    ] {
+        let _ = writeln!(
+            out,
+            "{name}: {} episodes, {} completed, mean return {:.2}, mean u/|g| {:.3}",
+            g.episodes, g.completed, g.mean_return, g.mean_success
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nwhere the others left (u: the last demonstration index reached)"
+    );
+    let _ = writeln!(
+        out,
+        "{:>6} {:>8} {:>6} {:>10}  {:<22} {:<8} {:<22} agent's actions after u (where they led)",
+        "u", "episodes", "share", "return", "e^g_u", "demo's", "e^g_u+1"
+    );
+    for stall in summary.stalls.iter().take(rows) {
+        let show = |e: &Option<Embedding>| e.map_or("-".into(), |e| e.to_string());
+        let actions: Vec<String> = stall
+            .agent_actions
+            .iter()
+            .take(4)
+            .map(|(a, n)| format!("{a}: {n}"))
+            .collect();
+        let next: Vec<String> = stall
+            .agent_next
+            .iter()
+            .map(|(e, n)| format!("{e} ×{n}"))
+            .collect();
+        let _ = writeln!(
+            out,
+            "{:>6} {:>8} {:>5.1}% {:>10.2}  {:<22} {:<8} {:<22} {} ({})",
+            stall.reached.map_or("-".into(), |u| u.to_string()),
+            stall.episodes,
+            pct(stall.episodes),
+            stall.mean_return,
+            show(&stall.demo_at),
+            stall.demo_action.map_or("-".into(), |a| action_text(&a)),
+            show(&stall.demo_next),
+            actions.join(", "),
+            next.join(", ")
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::buffer::tests::{emb, episode};
+    use experiment::follow::{AfterDemo, DemoMatch, RewardShaping};
+    use protocol::EpisodeHeader;
+
+    const RULES: FollowRules = FollowRules {
+        delta_t: 2,
+        m: 10,
+        imitation_reward: 0.1,
+        shaping: RewardShaping::Clip2,
+        after_demo: AfterDemo::Policy,
+        demo_match: DemoMatch::Farthest,
+    };
+
+    /// An imitation episode of env `env` to the demonstration ending at 5, from 0 through
+    /// `positions`, each step taking `action`.
+    fn imitation(env: u32, positions: &[i32], action: u32) -> Episode {
+        let mut ep = episode(0, &positions.iter().map(|&x| (x, 0.0)).collect::<Vec<_>>());
+        for step in &mut ep.steps {
+            step.action = Action::Discrete(action);
+        }
+        ep.header = EpisodeHeader {
+            env,
+            demo_target: Some(emb(&[5])),
+            demo_mode: DemoMode::Imitate,
+            ..EpisodeHeader::default()
+        };
+        ep
+    }
+
+    /// The buffer's trajectory to 5: 0 → 1 → … → 5, action i + 10 from position i.
+    fn buffer() -> TrajectoryBuffer {
+        let mut b = TrajectoryBuffer::new();
+        let mut demo = episode(0, &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 0.0), (5, 1.0)]);
+        for (i, step) in demo.steps.iter_mut().enumerate() {
+            step.action = Action::Discrete(10 + i as u32);
+        }
+        b.update(&demo);
+        b
+    }
+
+    #[test]
+    fn an_episode_that_turns_off_at_3_left_there_doing_what_the_demo_did_not() {
+        let b = buffer();
+        let ep = imitation(0, &[1, 2, 3, 7, 7], 2);
+        let d = follow(&b, &ep, RULES, 1).unwrap();
+        assert_eq!(d.reached, Some(3));
+        assert_eq!(d.reached_at_step, Some(2));
+        assert_eq!(d.demo_last, 5);
+        assert!(!d.completed && d.trained);
+        assert_eq!(d.demo_at, Some(emb(&[3])));
+        assert_eq!(d.demo_action, Some(Action::Discrete(13)));
+        assert_eq!(d.demo_next, Some(emb(&[4])));
+        assert_eq!(d.agent_action, Some(Action::Discrete(2)));
+        assert_eq!(d.agent_next, Some(emb(&[7])));
+        // The actor's header says 0 here (the test did not set it): no agreement.
+        assert!(!d.header_agrees);
+        let completed = follow(&b, &imitation(1, &[2, 4, 5], 0), RULES, 1).unwrap();
+        assert!(completed.completed && !completed.trained);
+        assert_eq!((completed.reached, completed.agent_action), (Some(5), None));
+    }
+
+    #[test]
+    fn the_summary_groups_the_episodes_by_where_they_left() {
+        let b = buffer();
+        let mut followed: Vec<Departure> = [
+            imitation(0, &[1, 2, 3, 7], 2),
+            imitation(1, &[1, 2, 3, 8], 3),
+            imitation(0, &[1, 2, 3, 7], 2),
+            imitation(2, &[1, 9], 4),
+            imitation(0, &[1, 2, 4, 5], 0),
+        ]
+        .iter()
+        .map(|ep| follow(&b, ep, RULES, 1).unwrap())
+        .collect();
+        // An episode that ends where it reached u: "end".
+        followed.push(follow(&b, &imitation(1, &[1, 2, 3], 0), RULES, 1).unwrap());
+        let s = summarize(&followed);
+        assert_eq!((s.episodes, s.completed), (6, 1));
+        assert_eq!(s.trained.episodes, 3);
+        assert_eq!(s.acting_only.episodes, 3);
+        assert_eq!(s.stalls.len(), 2);
+        let at_3 = &s.stalls[0];
+        assert_eq!((at_3.reached, at_3.episodes), (Some(3), 4));
+        assert_eq!(at_3.demo_action, Some(Action::Discrete(13)));
+        assert_eq!(
+            at_3.agent_actions,
+            vec![("2".into(), 2), ("3".into(), 1), ("end".into(), 1)]
+        );
+        assert_eq!(at_3.agent_next[0], (emb(&[7]), 2));
+        assert_eq!((s.stalls[1].reached, s.stalls[1].episodes), (Some(1), 1));
+        let table = text(&s, &LogCounts::default(), 10);
+        assert!(
+            table.contains("completed their demonstration: 1 (16.7%)"),
+            "{table}"
+        );
+    }
+
+    #[test]
+    fn the_log_is_replayed_so_each_episode_meets_the_demo_of_its_time() {
+        let dir = std::env::temp_dir().join(format!("dtsil-departures-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let (mut store, ..) = crate::persist::Store::open(&dir).unwrap();
+        let mut append = |ep: &Episode| {
+            store.append(&postcard::to_allocvec(ep).unwrap()).unwrap();
+        };
+        // Before the trajectory to 5 is in, an imitation episode has nothing to follow.
+        append(&imitation(0, &[1], 0));
+        let mut demo = episode(0, &[(1, 0.0), (2, 0.0), (3, 0.0), (4, 0.0), (5, 1.0)]);
+        demo.header.episode = 1;
+        append(&demo);
+        let mut late = imitation(0, &[1, 2, 3, 7], 2);
+        late.header.episode = 2;
+        late.header.imitation_success = 3.0 / 5.0;
+        append(&late);
+        store.sync().unwrap();
+        drop(store);
+        let all = Window {
+            last: 10,
+            before_steps: None,
+        };
+        let (followed, counts) = last_departures(&dir, RULES, 1, all).unwrap();
+        assert_eq!(
+            (counts.episodes, counts.imitation, counts.without_demo),
+            (3, 2, 1)
+        );
+        assert_eq!(followed.len(), 1);
+        assert_eq!(followed[0].reached, Some(3));
+        assert!(followed[0].header_agrees);
+        // Up to the demonstration's 6 env steps (the first episode's 1 and its 5): the late
+        // episode is left out.
+        let early = Window {
+            before_steps: Some(6),
+            ..all
+        };
+        let (followed, counts) = last_departures(&dir, RULES, 1, early).unwrap();
+        assert_eq!((counts.episodes, followed.len()), (2, 0));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
