@@ -40,6 +40,8 @@ pub struct Departure {
     /// The episode's chunk switches, and those to a start off the multiples of m − Δt.
     pub chunk_switches: usize,
     pub misaligned_switches: usize,
+    /// u at the first of those (where the episode's chunks left the multiples).
+    pub first_misaligned_at: Option<usize>,
     /// The actor's own u/|g| (the episode's header) equals the follower's here.
     pub header_agrees: bool,
     /// e^g_u, the demonstration's action from it, and the state that led to.
@@ -126,6 +128,7 @@ pub fn follow(
     let mut departure_chunk = follower.chunk_start();
     let sl_step = (rules.m.saturating_sub(rules.delta_t)).max(1);
     let (mut chunk_switches, mut misaligned_switches) = (0, 0);
+    let mut first_misaligned_at = None;
     for (t, step) in episode.steps.iter().enumerate() {
         if follower.is_complete() {
             break;
@@ -134,7 +137,10 @@ pub fn follow(
         let followed = follower.observe(&step.embedding, step.reward);
         if followed.chunk_switched {
             chunk_switches += 1;
-            misaligned_switches += usize::from(!follower.chunk_start().is_multiple_of(sl_step));
+            if !follower.chunk_start().is_multiple_of(sl_step) {
+                misaligned_switches += 1;
+                first_misaligned_at = first_misaligned_at.or(follower.reached());
+            }
         }
         if follower.reached() != before {
             reached_at_step = Some(t);
@@ -163,6 +169,7 @@ pub fn follow(
         chunk_aligned: departure_chunk.is_multiple_of(sl_step),
         chunk_switches,
         misaligned_switches,
+        first_misaligned_at,
         header_agrees: (follower.success_ratio() - episode.header.imitation_success).abs() < 1e-6,
         demo_at: reached.and_then(|u| follower.demo().get(u)).copied(),
         demo_action: demo_step.map(|s| s.action),
@@ -204,14 +211,15 @@ pub struct Departures {
     pub episodes: usize,
     pub completed: usize,
     pub header_agrees: usize,
-    /// Of the episodes that left before the end, those whose chunk then started on a
-    /// multiple of m − Δt (where SL's windows start theirs).
-    pub left_aligned: usize,
     /// Chunk switches of all episodes, and those off the multiples of m − Δt.
     pub chunk_switches: usize,
     pub misaligned_switches: usize,
     pub trained: GroupMeans,
     pub acting_only: GroupMeans,
+    /// The episodes whose chunks all started on multiples of m − Δt (where SL's windows
+    /// start theirs with `dtsil.sl_starts = "chunks"`), and those with one that did not.
+    pub chunks_aligned: GroupMeans,
+    pub chunk_misaligned: GroupMeans,
     pub stalls: Vec<Stall>,
 }
 
@@ -252,14 +260,12 @@ pub fn summarize(departures: &[Departure]) -> Departures {
         episodes: departures.len(),
         completed: departures.iter().filter(|d| d.completed).count(),
         header_agrees: departures.iter().filter(|d| d.header_agrees).count(),
-        left_aligned: departures
-            .iter()
-            .filter(|d| !d.completed && d.chunk_aligned)
-            .count(),
         chunk_switches: departures.iter().map(|d| d.chunk_switches).sum(),
         misaligned_switches: departures.iter().map(|d| d.misaligned_switches).sum(),
         trained: group_means(departures.iter().filter(|d| d.trained)),
         acting_only: group_means(departures.iter().filter(|d| !d.trained)),
+        chunks_aligned: group_means(departures.iter().filter(|d| d.misaligned_switches == 0)),
+        chunk_misaligned: group_means(departures.iter().filter(|d| d.misaligned_switches > 0)),
         stalls,
     }
 }
@@ -310,15 +316,19 @@ pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
         summary.header_agrees,
         summary.episodes
     );
-    let left = summary.episodes - summary.completed;
     let _ = writeln!(
         out,
-        "chunk switches off the multiples of m - Δt (where SL's windows start): {} of {}; of the {left} that left before the end, {} did so in a chunk on one",
-        summary.misaligned_switches, summary.chunk_switches, summary.left_aligned
+        "chunk switches to a start off the multiples of m - Δt: {} of {}",
+        summary.misaligned_switches, summary.chunk_switches
     );
     for (name, g) in [
         ("trained envs", &summary.trained),
         ("acting-only envs", &summary.acting_only),
+        (
+            "every chunk on a multiple of m - Δt",
+            &summary.chunks_aligned,
+        ),
+        ("a chunk off them", &summary.chunk_misaligned),
     ] {
         let _ = writeln!(
             out,
@@ -463,6 +473,40 @@ mod tests {
             table.contains("completed their demonstration: 1 (16.7%)"),
             "{table}"
         );
+    }
+
+    #[test]
+    fn a_skip_that_switches_chunks_off_the_multiples_of_m_minus_delta_t_is_counted() {
+        // The trajectory to 20: 0 → 1 → … → 20. Chunks of m + 1 = 11 switch once u is within
+        // Δt = 2 of the chunk's end: at 8 for an agent that visits every state.
+        let mut b = TrajectoryBuffer::new();
+        let steps: Vec<(i32, f32)> = (1..=20).map(|x| (x, 0.0)).collect();
+        b.update(&episode(0, &steps));
+        let to_20 = |positions: &[i32]| {
+            let mut ep = imitation(0, positions, 0);
+            ep.header.demo_target = Some(emb(&[20]));
+            follow(&b, &ep, RULES, 1).unwrap()
+        };
+        let every: Vec<i32> = (1..=20).collect();
+        let d = to_20(&every);
+        assert!(d.completed);
+        assert_eq!((d.chunk_switches, d.misaligned_switches), (2, 0));
+        // Skipping 8 (j = 2) switches at 9: off the multiples of 8, from there on.
+        let skip: Vec<i32> = (1..=7).chain(9..=12).collect();
+        let d = to_20(&skip);
+        assert_eq!((d.chunk_switches, d.misaligned_switches), (1, 1));
+        assert_eq!((d.first_misaligned_at, d.chunk_start), (Some(9), 9));
+        assert!(!d.chunk_aligned);
+        let s = summarize(&[to_20(&every), d]);
+        assert_eq!(
+            (s.chunks_aligned.episodes, s.chunks_aligned.completed),
+            (1, 1)
+        );
+        assert_eq!(
+            (s.chunk_misaligned.episodes, s.chunk_misaligned.completed),
+            (1, 0)
+        );
+        assert_eq!((s.chunk_switches, s.misaligned_switches), (3, 1));
     }
 
     #[test]

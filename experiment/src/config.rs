@@ -245,6 +245,34 @@ pub struct DtsilConfig {
     pub after_demo: AfterDemo,
     /// Which j of Eq. 1 u advances to when several of the next Δt embeddings match.
     pub demo_match: DemoMatch,
+    /// Where Eq. 3's SL windows start in their trajectories.
+    pub sl_starts: SlStarts,
+}
+
+/// Where an SL window (Eq. 3) starts: the policy's GRU is reset and the chunk in force begins
+/// at the window's first state, as at a chunk switch (§4.1) when acting, so a window teaches
+/// the policy to follow from a chunk that starts where the window does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SlStarts {
+    /// At multiples of m − Δt: where an agent that visits one demonstration state per step
+    /// switches chunks.
+    #[default]
+    Chunks,
+    /// At every state: §4.1 starts the next part at u, wherever u is, and an acting agent's
+    /// chunks start off those multiples after a skip of Eq. 1's soft order or where it
+    /// joins its demonstration past e_0 (the warm-up's starts).
+    Every,
+}
+
+impl SlStarts {
+    /// Windows start at multiples of this; `step` = m − Δt.
+    pub fn align(self, step: usize) -> usize {
+        match self {
+            SlStarts::Chunks => step,
+            SlStarts::Every => 1,
+        }
+    }
 }
 
 /// Eq. 1 has u ← u + j for a j with e^g_{u+j} = e_{t+1}, 1 ≤ j ≤ Δt, and leaves open which
@@ -311,6 +339,7 @@ impl Default for DtsilConfig {
             reward_shaping: RewardShaping::Clip2,
             after_demo: AfterDemo::Random,
             demo_match: DemoMatch::Farthest,
+            sl_starts: SlStarts::Chunks,
         }
     }
 }

@@ -117,7 +117,7 @@ impl<'a> BufferRequests<'a> {
             batch: dtsil.sl_batch as u32,
             window: step,
             lookahead: dtsil.delta_t as u32,
-            align: step,
+            align: dtsil.sl_starts.align(step as usize) as u32,
         };
         match self.ask_unless_away(&request)? {
             None => Ok(None),

@@ -217,6 +217,21 @@ mod tests {
     }
 
     #[test]
+    fn sl_windows_start_at_chunk_starts_unless_every_state_is_named() {
+        use crate::config::SlStarts;
+        check_dtsil_choice(
+            "sl_starts",
+            |c| c.dtsil.sl_starts,
+            SlStarts::Chunks,
+            ("every", SlStarts::Every),
+            ("random", "chunks"),
+        );
+        // Toy Montezuma's m − Δt = 6.
+        assert_eq!(SlStarts::Chunks.align(6), 6);
+        assert_eq!(SlStarts::Every.align(6), 1);
+    }
+
+    #[test]
     fn every_env_is_trained_on_unless_fewer_are_named() {
         let c = ExperimentConfig::parse("[actors]\nenvs = 64\n").unwrap();
         assert_eq!(c.actors.trained_envs(), 64);
