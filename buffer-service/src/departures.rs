@@ -37,10 +37,12 @@ pub struct Departure {
     /// of m − Δt), as Eq. 3's SL windows do.
     pub chunk_start: usize,
     pub chunk_aligned: bool,
-    /// The episode's chunk switches, and those to a start off the multiples of m − Δt.
-    pub chunk_switches: usize,
-    pub misaligned_switches: usize,
-    /// u at the first of those (where the episode's chunks left the multiples).
+    /// The chunks the episode's policy saw (its first, and one per switch), and those that
+    /// start off the multiples of m − Δt.
+    pub chunks: usize,
+    pub misaligned_chunks: usize,
+    /// u at the first of those (where the episode's chunks left the multiples; its start
+    /// where the first chunk did).
     pub first_misaligned_at: Option<usize>,
     /// The actor's own u/|g| (the episode's header) equals the follower's here.
     pub header_agrees: bool,
@@ -127,8 +129,11 @@ pub fn follow(
     let mut reached_at_step = None;
     let mut departure_chunk = follower.chunk_start();
     let sl_step = (rules.m.saturating_sub(rules.delta_t)).max(1);
-    let (mut chunk_switches, mut misaligned_switches) = (0, 0);
-    let mut first_misaligned_at = None;
+    // The first chunk starts where the episode starts on its demonstration (the warm-up
+    // may put it past e_0), or at e_0.
+    let misaligned_start = !follower.chunk_start().is_multiple_of(sl_step);
+    let (mut chunks, mut misaligned_chunks) = (1, usize::from(misaligned_start));
+    let mut first_misaligned_at = follower.reached().filter(|_| misaligned_start);
     for (t, step) in episode.steps.iter().enumerate() {
         if follower.is_complete() {
             break;
@@ -136,9 +141,9 @@ pub fn follow(
         let before = follower.reached();
         let followed = follower.observe(&step.embedding, step.reward);
         if followed.chunk_switched {
-            chunk_switches += 1;
+            chunks += 1;
             if !follower.chunk_start().is_multiple_of(sl_step) {
-                misaligned_switches += 1;
+                misaligned_chunks += 1;
                 first_misaligned_at = first_misaligned_at.or(follower.reached());
             }
         }
@@ -167,8 +172,8 @@ pub fn follow(
         completed: follower.is_complete(),
         chunk_start: departure_chunk,
         chunk_aligned: departure_chunk.is_multiple_of(sl_step),
-        chunk_switches,
-        misaligned_switches,
+        chunks,
+        misaligned_chunks,
         first_misaligned_at,
         header_agrees: (follower.success_ratio() - episode.header.imitation_success).abs() < 1e-6,
         demo_at: reached.and_then(|u| follower.demo().get(u)).copied(),
@@ -211,9 +216,9 @@ pub struct Departures {
     pub episodes: usize,
     pub completed: usize,
     pub header_agrees: usize,
-    /// Chunk switches of all episodes, and those off the multiples of m − Δt.
-    pub chunk_switches: usize,
-    pub misaligned_switches: usize,
+    /// Chunks of all episodes, and those that start off the multiples of m − Δt.
+    pub chunks: usize,
+    pub misaligned_chunks: usize,
     pub trained: GroupMeans,
     pub acting_only: GroupMeans,
     /// The episodes whose chunks all started on multiples of m − Δt (where SL's windows
@@ -260,12 +265,12 @@ pub fn summarize(departures: &[Departure]) -> Departures {
         episodes: departures.len(),
         completed: departures.iter().filter(|d| d.completed).count(),
         header_agrees: departures.iter().filter(|d| d.header_agrees).count(),
-        chunk_switches: departures.iter().map(|d| d.chunk_switches).sum(),
-        misaligned_switches: departures.iter().map(|d| d.misaligned_switches).sum(),
+        chunks: departures.iter().map(|d| d.chunks).sum(),
+        misaligned_chunks: departures.iter().map(|d| d.misaligned_chunks).sum(),
         trained: group_means(departures.iter().filter(|d| d.trained)),
         acting_only: group_means(departures.iter().filter(|d| !d.trained)),
-        chunks_aligned: group_means(departures.iter().filter(|d| d.misaligned_switches == 0)),
-        chunk_misaligned: group_means(departures.iter().filter(|d| d.misaligned_switches > 0)),
+        chunks_aligned: group_means(departures.iter().filter(|d| d.misaligned_chunks == 0)),
+        chunk_misaligned: group_means(departures.iter().filter(|d| d.misaligned_chunks > 0)),
         stalls,
     }
 }
@@ -318,8 +323,8 @@ pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
     );
     let _ = writeln!(
         out,
-        "chunk switches to a start off the multiples of m - Δt: {} of {}",
-        summary.misaligned_switches, summary.chunk_switches
+        "chunks that start off the multiples of m - Δt: {} of {}",
+        summary.misaligned_chunks, summary.chunks
     );
     for (name, g) in [
         ("trained envs", &summary.trained),
@@ -490,11 +495,11 @@ mod tests {
         let every: Vec<i32> = (1..=20).collect();
         let d = to_20(&every);
         assert!(d.completed);
-        assert_eq!((d.chunk_switches, d.misaligned_switches), (2, 0));
+        assert_eq!((d.chunks, d.misaligned_chunks), (3, 0));
         // Skipping 8 (j = 2) switches at 9: off the multiples of 8, from there on.
         let skip: Vec<i32> = (1..=7).chain(9..=12).collect();
         let d = to_20(&skip);
-        assert_eq!((d.chunk_switches, d.misaligned_switches), (1, 1));
+        assert_eq!((d.chunks, d.misaligned_chunks), (2, 1));
         assert_eq!((d.first_misaligned_at, d.chunk_start), (Some(9), 9));
         assert!(!d.chunk_aligned);
         let s = summarize(&[to_20(&every), d]);
@@ -506,7 +511,14 @@ mod tests {
             (s.chunk_misaligned.episodes, s.chunk_misaligned.completed),
             (1, 0)
         );
-        assert_eq!((s.chunk_switches, s.misaligned_switches), (3, 1));
+        assert_eq!((s.chunks, s.misaligned_chunks), (5, 1));
+        // An episode that starts on the demonstration at 3 sees its first chunk there.
+        let mut from_3 = imitation(0, &[4, 5], 0);
+        from_3.start = emb(&[3]);
+        from_3.header.demo_target = Some(emb(&[20]));
+        let d = follow(&b, &from_3, RULES, 1).unwrap();
+        assert_eq!((d.chunks, d.misaligned_chunks), (1, 1));
+        assert_eq!(d.first_misaligned_at, Some(3));
     }
 
     #[test]

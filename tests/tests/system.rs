@@ -323,6 +323,47 @@ fn the_shipped_config_learns_to_its_target() {
         summary["steps_to_target"].as_u64().unwrap() <= SHIPPED_CONFIG_BOUND,
         "{summary}"
     );
+    follow_the_last_imitation_episodes(&dir);
+}
+
+/// `dtsil-buffer follow` on a run that reached its target: replaying the log gives each of
+/// the last imitation episodes the demonstration its actor followed (the same u/|g| as the
+/// episode's own), and at the target most of them completed it.
+fn follow_the_last_imitation_episodes(dir: &Path) {
+    let buffer = dir.join(protocol::run_folder::BUFFER_DIR);
+    let config = dir.join(protocol::run_folder::CONFIG_FILE);
+    let (buffer, config) = (buffer.to_str().unwrap(), config.to_str().unwrap());
+    let args = ["follow", buffer, "--config", config, "--last", "200"];
+    let out = run_json("dtsil-buffer", &[&args[..], &["--json"]].concat());
+    let summary = &out["summary"];
+    let followed = summary["episodes"].as_u64().unwrap();
+    assert!(
+        out["log"]["imitation"].as_u64().unwrap() >= followed,
+        "{out}"
+    );
+    assert!(followed > 0 && followed <= 200, "{summary}");
+    assert!(
+        summary["header_agrees"].as_u64().unwrap() * 10 >= followed * 9,
+        "{summary}"
+    );
+    assert!(
+        summary["completed"].as_u64().unwrap() * 2 >= followed,
+        "{summary}"
+    );
+    assert_eq!(out["episodes"].as_array().unwrap().len() as u64, followed);
+    let text = run("dtsil-buffer", &args);
+    assert!(text.status.success());
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("completed their demonstration"), "{text}");
+    // A folder that holds no log: one line naming it, exit 1.
+    let missing = run(
+        "dtsil-buffer",
+        &["follow", "/nonexistent/buffer", "--config", config],
+    );
+    assert_eq!(missing.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("/nonexistent/buffer"), "{err}");
 }
 
 #[test]
