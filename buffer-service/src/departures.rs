@@ -128,7 +128,7 @@ pub fn follow(
     let mut follower = DemoFollower::new(demo, &episode.start, rules);
     let mut reached_at_step = None;
     let mut departure_chunk = follower.chunk_start();
-    let sl_step = (rules.m.saturating_sub(rules.delta_t)).max(1);
+    let sl_step = rules.chunk_step();
     // The first chunk starts where the episode starts on its demonstration (the warm-up
     // may put it past e_0), or at e_0.
     let misaligned_start = !follower.chunk_start().is_multiple_of(sl_step);

@@ -34,6 +34,13 @@ impl FollowRules {
             demo_match: config.demo_match,
         }
     }
+
+    /// m − Δt (at least 1): how far apart an agent that visits one demonstration state per
+    /// step starts its chunks, as [`DemoFollower::observe`] switches them; Eq. 3's windows
+    /// are this long.
+    pub fn chunk_step(&self) -> usize {
+        self.m.saturating_sub(self.delta_t).max(1)
+    }
 }
 
 /// What one step did to the follower.
@@ -275,6 +282,7 @@ mod tests {
             }
         }
         assert_eq!(starts, vec![0, 8, 16]);
+        assert_eq!(rules(2, 10).chunk_step(), 8);
         assert!(f.is_complete());
         let chunk: Vec<_> = f.chunk().collect();
         assert_eq!(chunk.len(), 11);

@@ -4,6 +4,7 @@
 //! the service is away (killed, restarting) and goes on without its answers until it is back.
 
 use experiment::config::DtsilConfig;
+use experiment::follow::FollowRules;
 use ipc::{BufferClient, IpcError};
 use protocol::{BufferRequest, BufferResponse, SlWindow, Stats};
 use std::time::{Duration, Instant};
@@ -111,7 +112,7 @@ impl<'a> BufferRequests<'a> {
         seed: u64,
         dtsil: &DtsilConfig,
     ) -> Result<Option<Vec<SlWindow>>, IpcError> {
-        let step = (dtsil.demo_len - dtsil.delta_t).max(1) as u32;
+        let step = FollowRules::of(dtsil).chunk_step() as u32;
         let request = BufferRequest::SlBatch {
             seed,
             batch: dtsil.sl_batch as u32,
