@@ -9,11 +9,12 @@
 
 use crate::buffer::TrajectoryBuffer;
 use crate::persist::{self, PersistError};
+use experiment::cli::ConfigArgs;
 use experiment::follow::{DemoFollower, FollowRules};
 use protocol::{Action, DemoMode, Embedding, Episode};
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One imitation episode against its demonstration g = {e_0, …, e_|g|}.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -83,6 +84,43 @@ pub fn last_departures(
     trained_envs: usize,
     window: Window,
 ) -> Result<(Vec<Departure>, LogCounts), PersistError> {
+    last_in_log(data_dir, window, |buffer, episode| {
+        follow(buffer, episode, rules, trained_envs)
+    })
+}
+
+/// An imitation episode with the demonstration it was followed along, for a closer look at
+/// its departure (the policy's outputs there: `dtsil-explain`).
+#[derive(Debug, Clone)]
+pub struct FollowedEpisode {
+    pub departure: Departure,
+    pub episode: Episode,
+    /// e^g_0 … e^g_|g|.
+    pub demo: Vec<Embedding>,
+    /// The demonstration's action from each e^g_i (|g| of them).
+    pub demo_actions: Vec<Action>,
+}
+
+/// As [`last_departures`], with each episode and its demonstration.
+pub fn last_followed(
+    data_dir: &Path,
+    rules: FollowRules,
+    trained_envs: usize,
+    window: Window,
+) -> Result<(Vec<FollowedEpisode>, LogCounts), PersistError> {
+    last_in_log(data_dir, window, |buffer, episode| {
+        follow_kept(buffer, episode, rules, trained_envs)
+    })
+}
+
+/// The log replayed through Alg. 2, each of the window's imitation episodes handed to
+/// `follow` with the buffer as it was when the episode came in; the last `window.last` of
+/// what it gave back, oldest first (`None`: no entry for the episode's target).
+fn last_in_log<T>(
+    data_dir: &Path,
+    window: Window,
+    follow: impl Fn(&TrajectoryBuffer, &Episode) -> Option<T>,
+) -> Result<(Vec<T>, LogCounts), PersistError> {
     let last = window.last;
     let mut buffer = TrajectoryBuffer::new();
     let mut kept = VecDeque::with_capacity(last.min(1 << 16));
@@ -97,12 +135,12 @@ pub fn last_departures(
         counts.episodes += 1;
         if episode.header.demo_mode == DemoMode::Imitate {
             counts.imitation += 1;
-            match follow(&buffer, &episode, rules, trained_envs) {
-                Some(departure) if last > 0 => {
+            match follow(&buffer, &episode) {
+                Some(followed) if last > 0 => {
                     if kept.len() == last {
                         kept.pop_front();
                     }
-                    kept.push_back(departure);
+                    kept.push_back(followed);
                 }
                 Some(_) => {}
                 None => counts.without_demo += 1,
@@ -111,6 +149,28 @@ pub fn last_departures(
         buffer.update(&episode);
     })?;
     Ok((kept.into(), counts))
+}
+
+/// [`follow`], keeping the episode and its demonstration beside the departure.
+pub fn follow_kept(
+    buffer: &TrajectoryBuffer,
+    episode: &Episode,
+    rules: FollowRules,
+    trained_envs: usize,
+) -> Option<FollowedEpisode> {
+    let departure = follow(buffer, episode, rules, trained_envs)?;
+    let entry = buffer.entry_index(&episode.header.demo_target?)?;
+    Some(FollowedEpisode {
+        departure,
+        demo: buffer.trajectory_embeddings(entry),
+        demo_actions: buffer
+            .trajectory(entry)
+            .1
+            .iter()
+            .map(|s| s.action)
+            .collect(),
+        episode: episode.clone(),
+    })
 }
 
 /// Follows `episode` along the buffer's best trajectory to its demonstration target.
@@ -380,6 +440,39 @@ pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
     out
 }
 
+/// The command line of the tools that read a run's departures (`dtsil-buffer follow`,
+/// `dtsil-explain`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct FollowArgs {
+    /// The buffer's data directory (e.g. runs/RUN/buffer).
+    pub data_dir: PathBuf,
+    /// The run's config (e.g. runs/RUN/config.toml): Δt, m and the match rule of Eq. 1.
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// How many of the log's last imitation episodes to follow.
+    #[arg(long, default_value_t = 400)]
+    pub last: usize,
+    /// Read the log only up to this many env steps (the run's `env_steps` in
+    /// metrics.jsonl), to look at an earlier part of the run.
+    #[arg(long, value_name = "STEPS")]
+    pub before_steps: Option<u64>,
+    /// Rows of the table: the most frequent places left.
+    #[arg(long, default_value_t = 12)]
+    pub rows: usize,
+    /// Print one JSON object (the summary and every episode) instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl FollowArgs {
+    pub fn window(&self) -> Window {
+        Window {
+            last: self.last,
+            before_steps: self.before_steps,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -394,6 +487,7 @@ mod tests {
         shaping: RewardShaping::Clip2,
         after_demo: AfterDemo::Policy,
         demo_match: DemoMatch::Farthest,
+        restart_on_return: false,
     };
 
     /// An imitation episode of env `env` to the demonstration ending at 5, from 0 through

@@ -57,6 +57,9 @@ pub struct RunConfig {
     pub steps: u64,
     /// The run stops early once the mean return of the last 40 episodes reaches this.
     pub stop_avg_return: Option<f64>,
+    /// Env steps the run goes on for after it reached `stop_avg_return`, before it stops:
+    /// `summary.json`'s `hold` then says whether the imitation holds (0: stop at once).
+    pub hold_steps: u64,
     /// Actors wait for the weights of update k before segment k + 1 (on-policy PPO as in
     /// the paper, reproducible episode for episode); otherwise they never wait.
     pub sync: bool,
@@ -73,6 +76,7 @@ impl Default for RunConfig {
             seed: 0,
             steps: 3_000_000,
             stop_avg_return: None,
+            hold_steps: 0,
             sync: false,
             algo: Algo::Dtsil,
             max_deaths_per_minute: 5,
@@ -247,6 +251,13 @@ pub struct DtsilConfig {
     pub demo_match: DemoMatch,
     /// Where Eq. 3's SL windows start in their trajectories.
     pub sl_starts: SlStarts,
+    /// An agent back on e^g_u without having moved on (it bumped into a wall, or left the
+    /// demonstration and came back) starts the chunk again at u with a fresh GRU state, as
+    /// at a chunk switch (the default): the context an SL window starting at u teaches,
+    /// where the policy's state after the detour is one SL never taught, and where a
+    /// deterministic policy that bumped once bumps for the rest of the episode
+    /// (docs/results.md, "Where imitation leaves its demonstration").
+    pub restart_chunk_on_return: bool,
 }
 
 /// Where an SL window (Eq. 3) starts: the policy's GRU is reset and the chunk in force begins
@@ -257,11 +268,15 @@ pub struct DtsilConfig {
 pub enum SlStarts {
     /// At multiples of m − Δt: where an agent that visits one demonstration state per step
     /// switches chunks.
-    #[default]
     Chunks,
-    /// At every state: §4.1 starts the next part at u, wherever u is, and an acting agent's
-    /// chunks start off those multiples after a skip of Eq. 1's soft order or where it
-    /// joins its demonstration past e_0 (the warm-up's starts).
+    /// At every state (the default): §4.1 starts the next part at u, wherever u is, and an
+    /// acting agent's chunks start off those multiples after a skip of Eq. 1's soft order or
+    /// where it joins its demonstration past e_0 (the warm-up's starts). A chunk that starts
+    /// where no window does is one SL never taught, and a policy that has become
+    /// deterministic follows it wherever it happens to generalise, with PPO unable to find
+    /// the demonstration's action there (docs/results.md, "Where imitation leaves its
+    /// demonstration").
+    #[default]
     Every,
 }
 
@@ -339,7 +354,8 @@ impl Default for DtsilConfig {
             reward_shaping: RewardShaping::Clip2,
             after_demo: AfterDemo::Random,
             demo_match: DemoMatch::Farthest,
-            sl_starts: SlStarts::Chunks,
+            sl_starts: SlStarts::Every,
+            restart_chunk_on_return: true,
         }
     }
 }

@@ -20,6 +20,8 @@ pub struct FollowRules {
     pub after_demo: AfterDemo,
     /// Which of several matches within Δt u advances to.
     pub demo_match: DemoMatch,
+    /// Back on e^g_u without progress, the chunk starts again at u.
+    pub restart_on_return: bool,
 }
 
 impl FollowRules {
@@ -32,6 +34,7 @@ impl FollowRules {
             shaping: config.reward_shaping,
             after_demo: config.after_demo,
             demo_match: config.demo_match,
+            restart_on_return: config.restart_chunk_on_return,
         }
     }
 
@@ -99,7 +102,9 @@ impl DemoFollower {
     /// begin, as SL teaches them. With the detour in its GRU state instead, the policy may
     /// not recognise e^g_u at all: where a demonstration stays on e_0 for a step (a bump
     /// into a wall), e_0 after a detour looks like e_1, and a policy that waits there waits
-    /// for the rest of the episode.
+    /// for the rest of the episode. For the same reason, with
+    /// [`FollowRules::restart_on_return`], an agent back on e^g_u without having moved on
+    /// (a bump, or a detour that came back) starts the chunk again at u.
     pub fn observe(&mut self, next: &Embedding, env_reward: f32) -> Followed {
         let mut followed = Followed {
             reward: 0.0,
@@ -131,6 +136,13 @@ impl DemoFollower {
                 self.chunk_start = u;
                 followed.chunk_switched = true;
             }
+        } else if self.rules.restart_on_return
+            && let Some(u) = self.reached()
+            && self.demo.get(u) == Some(next)
+        {
+            // Back on e^g_u: the chunk starts again there, as where the agent joins.
+            self.chunk_start = u;
+            followed.chunk_switched = true;
         }
         followed
     }
@@ -199,6 +211,7 @@ mod tests {
             after_demo: AfterDemo::Random,
             // The default; the test of the loop below runs both, where they differ.
             demo_match: DemoMatch::default(),
+            restart_on_return: false,
         }
     }
 
@@ -224,6 +237,42 @@ mod tests {
         assert_eq!(f.success_ratio(), 1.0);
         // After completion nothing is rewarded.
         assert_eq!(f.observe(&e(7), 1.0).reward, 0.0);
+    }
+
+    #[test]
+    fn back_on_e_u_the_chunk_starts_again_there_when_asked() {
+        let demo: Vec<_> = (0..20).map(e).collect();
+        let walk = |restart_on_return| {
+            let rules = FollowRules {
+                restart_on_return,
+                ..rules(4, 10)
+            };
+            let mut f = DemoFollower::new(demo.clone(), &e(0), rules);
+            // On to e^g_3, a bump (e^g_3 again), a detour and back, then on.
+            [3, 3, 42, 3, 4]
+                .into_iter()
+                .map(|x| {
+                    let r = f.observe(&e(x), 0.0);
+                    (r.reward > 0.0, r.chunk_switched, f.chunk_start())
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            walk(true),
+            [
+                (true, false, 0),
+                (false, true, 3),
+                (false, false, 3),
+                (false, true, 3),
+                (true, false, 3)
+            ]
+        );
+        // Without it the chunk stays where it began, and nothing but progress switches it.
+        assert!(
+            walk(false)
+                .iter()
+                .all(|&(_, switched, start)| !switched && start == 0)
+        );
     }
 
     #[test]

@@ -4,7 +4,7 @@
 use crate::gae::gae;
 use envs::Domain;
 use policy::{Head, PpoTargets, SequenceBatch};
-use protocol::{Action, RolloutSegment, SlWindow};
+use protocol::{Action, Embedding, RolloutSegment, SlWindow};
 
 /// The sizes a batch is laid out with.
 #[derive(Debug, Clone, Copy)]
@@ -267,10 +267,7 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
             },
             None => Vec::new(),
         };
-        chunk.fill(0.0);
-        for (row, e) in w.embeddings.iter().take(d).enumerate() {
-            env.features(e, &mut chunk[row * f..(row + 1) * f]);
-        }
+        chunk_features(env, w.embeddings.iter().map(Some), layout, &mut chunk);
         for (step, action) in w.actions.iter().enumerate() {
             // A stored action of another kind (a buffer of another domain) is not imitated.
             if !layout.fits(action) {
@@ -291,6 +288,23 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
         }
     }
     batch
+}
+
+/// A chunk's features into `out` (demo_len × F): a row per embedding, zero rows where the
+/// chunk is padded (`None`) or runs out.
+pub(crate) fn chunk_features<'e>(
+    env: &dyn Domain,
+    rows: impl IntoIterator<Item = Option<&'e Embedding>>,
+    layout: &Layout,
+    out: &mut [f32],
+) {
+    let f = layout.feature_dim;
+    out.fill(0.0);
+    for (row, e) in rows.into_iter().take(layout.demo_len).enumerate() {
+        if let Some(e) = e {
+            env.features(e, &mut out[row * f..(row + 1) * f]);
+        }
+    }
 }
 
 /// Whether frames of `frame_len` bytes in stacks of `stack` are observations of shape `o`.
@@ -316,7 +330,7 @@ fn set_action(batch: &mut SequenceBatch, at: usize, action: &Action) {
     }
 }
 
-fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
+pub(crate) fn empty_batch(b: usize, t: usize, layout: &Layout) -> SequenceBatch {
     let (f, d) = (layout.feature_dim, layout.demo_len);
     let (discrete, vectors) = match layout.head {
         Head::Categorical { .. } => (b * t, 0),

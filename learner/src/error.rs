@@ -31,6 +31,32 @@ pub enum StateFileError {
     },
 }
 
+impl StateFileError {
+    /// The same error with another fix: the one for a tool that reads the file rather than
+    /// resumes from it.
+    pub fn with_fix(self, new: &'static str) -> Self {
+        match self {
+            StateFileError::Read {
+                kind, path, source, ..
+            } => StateFileError::Read {
+                kind,
+                path,
+                source,
+                fix: new,
+            },
+            StateFileError::Corrupt {
+                kind, path, why, ..
+            } => StateFileError::Corrupt {
+                kind,
+                path,
+                why,
+                fix: new,
+            },
+            write @ StateFileError::Write { .. } => write,
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LearnerError {
     #[error(transparent)]

@@ -121,7 +121,7 @@ pub fn run_learner(
     let (mut trainer, state) = match resume {
         Some(path) => {
             let state = checkpoint::load(path)?;
-            let trainer = Trainer::from_checkpoint(&state.trainer).map_err(|source| {
+            let mut trainer = Trainer::from_checkpoint(&state.trainer).map_err(|source| {
                 LearnerError::Policy {
                     path: path.to_owned(),
                     source,
@@ -139,6 +139,15 @@ pub fn run_learner(
                 path.display(),
                 state.updates
             );
+            // The run's config, not the checkpoint, says how to train from here: a continued
+            // run's `--set ppo.lr=…` applies (a restart after a crash has the same values).
+            if *trainer.hyper() != hyper {
+                tracing::info!(
+                    "the config's PPO hyper-parameters {hyper:?} replace the checkpoint's {:?}",
+                    trainer.hyper()
+                );
+                trainer.set_hyper(hyper);
+            }
             (trainer, state)
         }
         None => {

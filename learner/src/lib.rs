@@ -7,6 +7,7 @@
 //! - [`batch`], [`gae`]: segments and buffer windows as the trainer's sequences and targets;
 //! - [`count_bonus`], [`sil`], [`schedule`]: the EXP variants' bonus, PPO+SIL's replay, β;
 //! - [`tensorboard`]: the metrics lines as TensorBoard's event file;
+//! - [`explain`]: a checkpoint's policy where imitation episodes leave their demonstration;
 //! - [`checkpoint`], [`error`], [`allocator`].
 
 pub mod allocator;
@@ -15,6 +16,7 @@ pub mod buffer_requests;
 pub mod checkpoint;
 pub mod count_bonus;
 pub mod error;
+pub mod explain;
 pub mod gae;
 pub mod learner;
 pub mod schedule;

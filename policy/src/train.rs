@@ -85,9 +85,10 @@ impl Trainer {
         &self.hyper
     }
 
-    /// Changes the learning rate (for annealing); the rest of the optimiser state stays.
-    pub fn set_learning_rate(&mut self, lr: f64) {
-        self.hyper.lr = lr;
+    /// The hyper-parameters of the steps from here on (a run continued from a checkpoint
+    /// takes its config's); the optimiser's moments and step count stay.
+    pub fn set_hyper(&mut self, hyper: PpoHyper) {
+        self.hyper = hyper;
     }
 
     /// Number of optimiser steps taken so far (restored from checkpoints).

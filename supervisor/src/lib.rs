@@ -175,7 +175,7 @@ fn watch(
     let endpoint = Endpoint::join(&plan.run, "supervisor")?;
     let mut client = endpoint.buffer_client(false)?;
     let mut display = Display::new();
-    let mut progress = Progress::new(plan.config.run.stop_avg_return);
+    let mut progress = Progress::new(plan.config.run.stop_avg_return, plan.config.run.hold_steps);
     let started = Instant::now();
     // An actor host's run ends with its hub's: once the hub has answered and then stays
     // silent this long.
@@ -211,7 +211,7 @@ fn watch(
         progress.read_metrics(metrics);
         let end = if budget_spent {
             Some(End::Budget)
-        } else if progress.target.is_some() {
+        } else if progress.target_done() {
             Some(End::Target)
         } else {
             None

@@ -38,6 +38,37 @@ pub(crate) struct Progress {
     /// rather than from a poll, so a sync run stops at the same update whenever the poll
     /// happens to land.
     pub(crate) target: Option<AtTarget>,
+    /// `run.hold_steps`: how long the run goes on past the target.
+    pub(crate) hold_steps: u64,
+    /// The metrics lines after the target's, while it goes on.
+    pub(crate) hold: Option<Hold>,
+}
+
+/// What the imitation did after the target (`run.hold_steps`): the average return of the
+/// last 40 episodes in each learner metrics line after the one that reached it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Hold {
+    /// Env steps from the target's line to the last line read.
+    pub env_steps: u64,
+    /// Lines (updates) read in them.
+    pub updates: u64,
+    pub mean_avg_return_last40: f64,
+    pub min_avg_return_last40: f64,
+    /// The share of those lines at or above the target.
+    pub at_target: f64,
+}
+
+impl Hold {
+    fn add(self, env_steps: u64, avg: f64, reached: bool) -> Hold {
+        let n = self.updates as f64;
+        Hold {
+            env_steps,
+            updates: self.updates + 1,
+            mean_avg_return_last40: (self.mean_avg_return_last40 * n + avg) / (n + 1.0),
+            min_avg_return_last40: self.min_avg_return_last40.min(avg),
+            at_target: (self.at_target * n + f64::from(u8::from(reached))) / (n + 1.0),
+        }
+    }
 }
 
 /// The metrics line the run's stop at `run.stop_avg_return` was decided on.
@@ -50,12 +81,21 @@ pub(crate) struct AtTarget {
 }
 
 impl Progress {
-    /// Nothing seen yet; the run ends at the first update whose metrics reach `stop_avg_return`.
-    pub(crate) fn new(stop_avg_return: Option<f64>) -> Self {
+    /// Nothing seen yet; the run ends `hold_steps` env steps after the first update whose
+    /// metrics reach `stop_avg_return`.
+    pub(crate) fn new(stop_avg_return: Option<f64>, hold_steps: u64) -> Self {
         Self {
             stop_avg_return,
+            hold_steps,
             ..Self::default()
         }
+    }
+
+    /// The target was reached and, with `run.hold_steps`, held on to for that long: the run
+    /// ends.
+    pub(crate) fn target_done(&self) -> bool {
+        self.target.is_some()
+            && (self.hold_steps == 0 || self.hold.is_some_and(|h| h.env_steps >= self.hold_steps))
     }
 
     /// Takes one poll of the buffer's statistics, `wall_s` seconds into this start.
@@ -88,6 +128,21 @@ impl Progress {
         };
         for m in lines {
             self.updates = m.updates;
+            if let (Some(t), Some(avg)) = (self.target, m.avg_return_last40)
+                && self.hold_steps > 0
+                && m.updates > t.updates
+            {
+                let reached = self.at_target(&m);
+                let empty = Hold {
+                    env_steps: 0,
+                    updates: 0,
+                    mean_avg_return_last40: 0.0,
+                    min_avg_return_last40: f64::INFINITY,
+                    at_target: 0.0,
+                };
+                let steps = m.env_steps.saturating_sub(t.env_steps);
+                self.hold = Some(self.hold.unwrap_or(empty).add(steps, avg, reached));
+            }
             if self.target.is_none()
                 && self.at_target(&m)
                 && let Some(avg) = m.avg_return_last40
@@ -248,7 +303,7 @@ mod tests {
         log.write(&line(1, 8.0, 0.0)).unwrap();
         log.write(&line(2, 7.0, 1.0)).unwrap();
         let mut tail = MetricsTail::new(&path);
-        let mut p = Progress::new(Some(7.5));
+        let mut p = Progress::new(Some(7.5), 0);
         p.read_metrics(&mut tail);
         assert_eq!(p.target, None);
         log.write(&line(3, 7.5, 1.0)).unwrap();
@@ -262,9 +317,27 @@ mod tests {
                 avg_return_last40: 7.5
             })
         );
-        let mut without = Progress::new(None);
+        assert!(p.target_done(), "no hold: the run ends at the target");
+        let mut without = Progress::new(None, 0);
         without.read_metrics(&mut MetricsTail::new(&path));
         assert_eq!(without.target, None);
+        assert!(!without.target_done());
+        // Held for 2,500 env steps past update 3's: the lines after it count, from 3,000 on.
+        let mut held = Progress::new(Some(7.5), 2_500);
+        let mut tail = MetricsTail::new(&path);
+        held.read_metrics(&mut tail);
+        assert!(held.target.is_some() && !held.target_done());
+        log.write(&line(5, 6.0, 1.0)).unwrap();
+        held.read_metrics(&mut tail);
+        assert!(!held.target_done(), "2,000 of 2,500 env steps");
+        log.write(&line(6, 8.1, 1.0)).unwrap();
+        held.read_metrics(&mut tail);
+        assert!(held.target_done());
+        let hold = held.hold.unwrap();
+        assert_eq!((hold.env_steps, hold.updates), (3_000, 3));
+        assert!((hold.mean_avg_return_last40 - (7.9 + 6.0 + 8.1) / 3.0).abs() < 1e-9);
+        assert_eq!(hold.min_avg_return_last40, 6.0);
+        assert!((hold.at_target - 2.0 / 3.0).abs() < 1e-9);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -46,6 +46,9 @@ pub struct Summary {
     /// Env steps per second of this start.
     pub env_steps_per_s: f64,
     pub episodes: Option<u64>,
+    /// With `run.hold_steps`: the average return of the last 40 episodes after the target
+    /// (null without it, or when the target was not reached).
+    pub hold: Option<crate::progress::Hold>,
     /// Per host, what its actors brought since the buffer service's last start (a run
     /// across hosts names several).
     pub hosts: Option<Vec<HostFigures>>,
@@ -99,6 +102,7 @@ impl Summary {
             env_steps_at_start: p.steps_at_start,
             env_steps_per_s: p.rate(env_steps),
             episodes: stats.map(|s| s.episodes),
+            hold: p.hold,
             hosts: stats.map(|s| s.hosts.clone()),
             imitation_success_last40: stats.and_then(|s| s.imitation_success_last40),
             rejected: stats.map(|s| s.rejected.clone()),
@@ -213,6 +217,7 @@ mod tests {
             env_steps_at_start: Some(0),
             env_steps_per_s: 1_500.0,
             episodes: Some(30),
+            hold: None,
             hosts: Some(Vec::new()),
             imitation_success_last40: None,
             rejected: Some(BTreeMap::new()),
@@ -249,6 +254,7 @@ mod tests {
                 "env_steps_at_start",
                 "env_steps_per_s",
                 "episodes",
+                "hold",
                 "hosts",
                 "imitation_success_last40",
                 "rejected",

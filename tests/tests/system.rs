@@ -364,6 +364,65 @@ fn follow_the_last_imitation_episodes(dir: &Path) {
     let err = String::from_utf8_lossy(&missing.stderr);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("/nonexistent/buffer"), "{err}");
+    explain_the_departures(
+        dir,
+        buffer,
+        config,
+        followed - summary["completed"].as_u64().unwrap(),
+    );
+}
+
+/// `dtsil-explain` on the same episodes with the run's last checkpoint.
+fn explain_the_departures(dir: &Path, buffer: &str, config: &str, left: u64) {
+    let checkpoint = dir.join(protocol::run_folder::CHECKPOINT_FILE);
+    let checkpoint = checkpoint.to_str().unwrap();
+    let args = [
+        buffer,
+        "--config",
+        config,
+        "--checkpoint",
+        checkpoint,
+        "--last",
+        "200",
+    ];
+    let out = run_json("dtsil-explain", &[&args[..], &["--json"]].concat());
+    let departures = out["departures"].as_array().unwrap();
+    // Each episode that left with an action after u is read (one that ended on u is not).
+    assert!(departures.len() as u64 <= left, "{out}");
+    assert_eq!(
+        out["summary"]["all"]["departures"].as_u64().unwrap(),
+        departures.len() as u64
+    );
+    let demo = &out["demo"];
+    let states = demo["states"].as_u64().unwrap();
+    assert!(states > 0, "{demo}");
+    for key in ["in_sl_windows", "at_chunk_starts"] {
+        assert!(demo[key].as_u64().unwrap() <= states, "{demo}");
+    }
+    // The imitation that reached the target: SL's windows teach most of its actions.
+    assert!(
+        demo["in_sl_windows"].as_u64().unwrap() * 2 >= states,
+        "{demo}"
+    );
+    for d in departures {
+        for context in ["acting", "demo_from_chunk_start", "sl_window"] {
+            let p = d[context]["demo"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&p), "{d}");
+        }
+        let own = d["own_actions_mean"].as_f64();
+        assert!(own.is_none_or(|p| (0.0..=1.0).contains(&p)), "{d}");
+    }
+    let text = run("dtsil-explain", &args);
+    assert!(text.status.success());
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("in SL's windows"), "{text}");
+    // A file that is not a checkpoint: one line naming it, exit 1.
+    let wrong = [buffer, "--config", config, "--checkpoint", config];
+    let out = run("dtsil-explain", &wrong);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("config.toml"), "{err}");
 }
 
 #[test]

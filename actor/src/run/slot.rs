@@ -201,6 +201,7 @@ mod tests {
         shaping: experiment::config::RewardShaping::Clip2,
         after_demo: experiment::config::AfterDemo::Random,
         demo_match: experiment::config::DemoMatch::Farthest,
+        restart_on_return: false,
     };
 
     /// A slot on Key-Door-Treasure without warm-up, so every episode starts on the map's

@@ -89,26 +89,7 @@ enum Command {
     /// by Eq. 1 along the best trajectory to its target (the log replayed through Alg. 2),
     /// grouped by the last demonstration index it reached, with what the demonstration and
     /// the agent did there.
-    Follow {
-        /// The buffer's data directory (e.g. runs/RUN/buffer).
-        data_dir: PathBuf,
-        /// The run's config (e.g. runs/RUN/config.toml): Δt, m and the match rule of Eq. 1.
-        #[command(flatten)]
-        config: ConfigArgs,
-        /// How many of the log's last imitation episodes to follow.
-        #[arg(long, default_value_t = 400)]
-        last: usize,
-        /// Read the log only up to this many env steps (the run's `env_steps` in
-        /// metrics.jsonl), to look at an earlier part of the run.
-        #[arg(long, value_name = "STEPS")]
-        before_steps: Option<u64>,
-        /// Rows of the table: the most frequent places left.
-        #[arg(long, default_value_t = 12)]
-        rows: usize,
-        /// Print one JSON object (the summary and every episode) instead of text.
-        #[arg(long)]
-        json: bool,
-    },
+    Follow(departures::FollowArgs),
     /// Remove what a stopped run left in shared memory (after a crash, or at the end).
     Cleanup {
         #[arg(long)]
@@ -161,30 +142,23 @@ fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
             }
             Ok(())
         }
-        Command::Follow {
-            data_dir,
-            config,
-            last,
-            before_steps,
-            rows,
-            json,
-        } => {
-            let config = config.load()?;
+        Command::Follow(args) => {
+            let config = args.config.load()?;
             let rules = experiment::follow::FollowRules::of(&config.dtsil);
             let (followed, counts) = departures::last_departures(
-                &data_dir,
+                &args.data_dir,
                 rules,
                 config.actors.trained_envs(),
-                departures::Window { last, before_steps },
+                args.window(),
             )?;
             let summary = departures::summarize(&followed);
-            if json {
+            if args.json {
                 println!(
                     "{}",
                     json!({"log": counts, "summary": summary, "episodes": followed})
                 );
             } else {
-                print!("{}", departures::text(&summary, &counts, rows));
+                print!("{}", departures::text(&summary, &counts, args.rows));
             }
             Ok(())
         }

@@ -217,15 +217,19 @@ mod tests {
     }
 
     #[test]
-    fn sl_windows_start_at_chunk_starts_unless_every_state_is_named() {
+    fn sl_windows_start_at_every_state_unless_chunk_starts_are_named() {
         use crate::config::SlStarts;
         check_dtsil_choice(
             "sl_starts",
             |c| c.dtsil.sl_starts,
-            SlStarts::Chunks,
-            ("every", SlStarts::Every),
-            ("random", "chunks"),
+            SlStarts::Every,
+            ("chunks", SlStarts::Chunks),
+            ("random", "every"),
         );
+        let c = ExperimentConfig::parse("").unwrap();
+        assert!(c.dtsil.restart_chunk_on_return, "the default");
+        let c = ExperimentConfig::parse("[dtsil]\nrestart_chunk_on_return = false\n").unwrap();
+        assert!(!c.dtsil.restart_chunk_on_return);
         // Toy Montezuma's m − Δt = 6.
         assert_eq!(SlStarts::Chunks.align(6), 6);
         assert_eq!(SlStarts::Every.align(6), 1);
@@ -267,6 +271,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("sil.batch_segments"), "{e}");
+        let e = ExperimentConfig::parse("[run]\nhold_steps = 2000000\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("run.hold_steps") && e.contains("run.stop_avg_return"),
+            "{e}"
+        );
+        let held = ExperimentConfig::parse("[run]\nhold_steps = 5\nstop_avg_return = 1.0\n");
+        assert_eq!(held.unwrap().run.hold_steps, 5);
     }
 
     #[test]

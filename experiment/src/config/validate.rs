@@ -27,6 +27,12 @@ impl ExperimentConfig {
                 return Err(format!("{key} = 0 is out of range: it must be at least 1"));
             }
         }
+        if self.run.hold_steps > 0 && self.run.stop_avg_return.is_none() {
+            return Err(format!(
+                "run.hold_steps = {} needs a target to hold: set run.stop_avg_return too",
+                self.run.hold_steps
+            ));
+        }
         if self.actors.count > protocol::run::MAX_ACTORS {
             return Err(format!(
                 "actors.count = {} is out of range: at most {} actors",
