@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|all]
+# Benchmarks, reported as figures. Usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|gymnasium|all]
 #   buffer: in-process Alg. 2 / Alg. 3 (criterion), then the live service over iceoryx2 with
 #           2 publisher processes of 1000-step episodes, demo round trips and weights
 #           publish-to-load (BENCH_EPISODES per publisher, default 500), on shared memory and
@@ -21,6 +21,10 @@
 #           second iceoryx2 prefix, zenoh over TCP on 127.0.0.1): env steps/s, policy lag.
 #   actors: e2e with --actors-per-core 0.5, 1, 2 and 4, on Key-Door-Treasure and Toy
 #           Montezuma, as one table.
+#   gymnasium: e2e on GYM_CONFIG (default configs/minigrid_doorkey.toml) with one actor, so
+#           its env steps/s are one actor core's, then deploy/gym-random-loop.py: a plain
+#           Python loop stepping the same env with random actions (the reference), on one
+#           core, in the same run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 what="${1:-all}"
@@ -175,6 +179,17 @@ for r in rows:
 EOF
 }
 
+bench_gymnasium() {
+    local config="${GYM_CONFIG:-configs/minigrid_doorkey.toml}"
+    DTSIL_GYMNASIUM_VENV="${DTSIL_GYMNASIUM_VENV:-$(deploy/fetch-gymnasium.sh)}"
+    export DTSIL_GYMNASIUM_VENV
+    # The actor last, with the feature: the workspace's build would replace it without.
+    cargo build --release --quiet --workspace --bins
+    cargo build --release --quiet -p actor --features gymnasium
+    E2E_BIN=target/release E2E_CONFIG="$config" bench_e2e --actors 1
+    taskset -c 0 "$DTSIL_GYMNASIUM_VENV/bin/python" deploy/gym-random-loop.py "$config" 20
+}
+
 case "$what" in
     buffer) bench_buffer ;;
     envs) bench_envs ;;
@@ -182,6 +197,7 @@ case "$what" in
     e2e) shift; bench_e2e "$@" ;;
     cluster) shift; bench_cluster "$@" ;;
     actors) bench_actors ;;
+    gymnasium) bench_gymnasium ;;
     all) bench_buffer; bench_envs; bench_policy; bench_e2e; bench_actors ;;
-    *) echo "usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|all]" >&2; exit 2 ;;
+    *) echo "usage: deploy/bench.sh [buffer|envs|policy [DEVICE ...]|e2e|cluster|actors|gymnasium|all]" >&2; exit 2 ;;
 esac

@@ -47,6 +47,13 @@ if [[ -z $optimum ]]; then
 fi
 
 cargo build --release --quiet --workspace --bins
+# A Gymnasium config's actor needs the feature and the Python packages; built after the
+# workspace, whose build would replace it with one without.
+if grep -q '^name *= *"gymnasium"' "$config"; then
+    DTSIL_GYMNASIUM_VENV="${DTSIL_GYMNASIUM_VENV:-$(deploy/fetch-gymnasium.sh)}"
+    export DTSIL_GYMNASIUM_VENV
+    cargo build --release --quiet -p actor --features gymnasium
+fi
 mkdir -p "$out"
 IFS=, read -r -a algo_list <<< "$algos"
 for algo in "${algo_list[@]}"; do

@@ -8,8 +8,9 @@
 #
 # The actor is built with the simulators it can have: the MuJoCo point mazes (feature
 # `mujoco`) when deploy/fetch-mujoco.sh can provide the library, Atari (feature `atari`)
-# when deploy/fetch-atari.sh can provide cmake and the ROM; a run of a domain left out says
-# so. It is built in a cargo run of its own so that no other process links a simulator;
+# when deploy/fetch-atari.sh can provide cmake and the ROM, any Gymnasium env (feature
+# `gymnasium`) when deploy/fetch-gymnasium.sh can install its Python packages; a run of a
+# domain left out says so. It is built in a cargo run of its own so that no other process links a simulator;
 # the builds keep their artifacts side by side, so neither rebuilds the other's. The
 # learner is built with the device the run asks for (`learner.device = "wgpu"` or "cuda",
 # in the config's [learner] section or as `--set learner.device=…`), which needs that
@@ -27,6 +28,12 @@ if deploy/fetch-atari.sh >/dev/null; then
     features+=(atari)
 else
     echo "warning: building the actor without Atari (see the error above)" >&2
+fi
+if DTSIL_GYMNASIUM_VENV="${DTSIL_GYMNASIUM_VENV:-$(deploy/fetch-gymnasium.sh)}"; then
+    export DTSIL_GYMNASIUM_VENV
+    features+=(gymnasium)
+else
+    echo "warning: building the actor without Gymnasium envs (see the error above)" >&2
 fi
 # The run's learner.device: the last --set of it, else the config's [learner] device.
 learner_device() {

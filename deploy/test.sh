@@ -2,8 +2,9 @@
 # The test suite: formatting, lints, the binaries the process tests start, all tests; then
 # the simulators: the MuJoCo point mazes (on the library deploy/fetch-mujoco.sh puts in
 # .cache/) and Atari Montezuma's Revenge (ALE built by ale-sys with cmake, the ROM from
-# deploy/fetch-atari.sh), the envs' and the actor's tests of them, built in a cargo run of
-# their own so that the other tests' binaries run without a simulator. TensorBoard's reader (PyPI, into .cache/)
+# deploy/fetch-atari.sh) and any Gymnasium env in an embedded Python (gymnasium and minigrid
+# from deploy/fetch-gymnasium.sh), the envs' and the actor's tests of them, built in a cargo
+# run of their own so that the other tests' binaries run without a simulator. TensorBoard's reader (PyPI, into .cache/)
 # checks the learner's event files. The binaries and tests are built with the learner's wgpu
 # backend, which runs on a Vulkan driver (Mesa's lavapipe, on the CPU, where there is no
 # GPU: deploy/fetch-vulkan.sh); the CUDA backend is linted, not run. At the end, nothing the
@@ -13,6 +14,8 @@ cd "$(dirname "$0")/.."
 MUJOCO_DYNAMIC_LINK_DIR="$(deploy/fetch-mujoco.sh)"
 export MUJOCO_DYNAMIC_LINK_DIR
 deploy/fetch-atari.sh >/dev/null
+DTSIL_GYMNASIUM_VENV="$(deploy/fetch-gymnasium.sh)"
+export DTSIL_GYMNASIUM_VENV
 DTSIL_TENSORBOARD_PYTHON="$(deploy/fetch-tensorboard.sh)"
 export DTSIL_TENSORBOARD_PYTHON
 deploy/fetch-vulkan.sh >/dev/null
@@ -24,7 +27,7 @@ wgpu=(--features integration-tests/wgpu)
 # the dependencies' features alike and reuses their builds (burn's above all) rather than
 # compiling them again for two packages; `--test` then picks the envs' and the actor's
 # integration tests, where the simulators are tested (their unit tests have no simulator).
-simulators=(--workspace --features integration-tests/wgpu,actor/mujoco,actor/atari)
+simulators=(--workspace --features integration-tests/wgpu,actor/mujoco,actor/atari,actor/gymnasium)
 simulator_tests=()
 for test in envs/tests/*.rs actor/tests/*.rs; do
     simulator_tests+=(--test "$(basename "$test" .rs)")

@@ -85,10 +85,11 @@ pub struct Replayed {
 /// Each demonstration replayed in the config's env, as the episode the buffer takes:
 /// episode i of env 0 of [`DEMO_ACTOR`].
 pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Replayed>, DemoError> {
-    let files = EnvFiles {
-        map: config.env.map.as_deref(),
-        rom: config.env.rom.as_deref(),
-    };
+    let files = EnvFiles::new(
+        config.env.map.as_deref(),
+        config.env.rom.as_deref(),
+        config.env.gymnasium.as_ref(),
+    );
     demos
         .iter()
         .enumerate()

@@ -47,8 +47,10 @@ fn replay_prints_the_key_door_treasure_route_as_json() {
     ]);
     let v = json(&out);
     let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
-    assert_eq!(keys, ["return", "steps"]);
+    assert_eq!(keys, ["return", "start", "steps"]);
     assert_eq!(v["return"], 8);
+    // e_0 on the map's S, one cell below the first step's.
+    assert_eq!(v["start"], serde_json::json!([1, 11, 0]));
     let steps = v["steps"].as_array().unwrap();
     assert_eq!(steps.len(), 28);
     assert_eq!(

@@ -6,9 +6,11 @@
 //! warm-up (the "Stochasticity" row of Table 3), steps that report the state embedding e_t
 //! (§3.1), the float features the policy sees for an embedding, an optional observation
 //! tensor (Atari frames), a time limit, and pictures ([`render`]); [`replay`] runs a list of
-//! actions from a seeded reset.
+//! actions from a seeded reset. Beside them, [`gymnasium`]: any Gymnasium env with the
+//! user's embedding, stepped in an embedded Python.
 
 pub mod grid;
+pub mod gymnasium;
 pub mod key_door_treasure;
 mod map;
 pub mod montezuma;
@@ -21,17 +23,19 @@ pub mod toy_montezuma;
 pub use map::{MapError, MapProblem, MapSource};
 
 use crate::render::Canvas;
+use protocol::gymnasium::GymnasiumSpec;
 use protocol::{Action, Embedding};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The names [`make_env`] accepts.
-pub const ENV_NAMES: [&str; 4] = [
+pub const ENV_NAMES: [&str; 5] = [
     key_door_treasure::NAME,
     toy_montezuma::NAME,
     point_maze::NAME,
     montezuma::NAME,
+    gymnasium::NAME,
 ];
 
 /// The actions an env accepts.
@@ -79,13 +83,16 @@ pub struct Transition {
     pub done: bool,
 }
 
-/// Why a step was refused; the env is unchanged.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Why a step was refused; the env is unchanged, but for [`StepError::Failed`].
+#[derive(Debug, Clone, PartialEq)]
 pub enum StepError {
     /// The episode ended after `steps` steps.
     EpisodeOver { steps: usize },
     /// The action is not in the env's action space.
     InvalidAction { action: Action, space: ActionSpace },
+    /// The env itself failed (a Python env raised): what happened, on one line. The
+    /// episode is over.
+    Failed(String),
 }
 
 impl fmt::Display for StepError {
@@ -103,6 +110,7 @@ impl fmt::Display for StepError {
                 }
                 write!(f, " is not valid here; use {space}")
             }
+            StepError::Failed(why) => f.write_str(why),
         }
     }
 }
@@ -141,6 +149,8 @@ pub enum EnvError {
     NoRom {
         env: String,
     },
+    /// A Gymnasium env could not be made, or its `[env.gymnasium]` is missing or wrong.
+    Python(String),
 }
 
 impl fmt::Display for EnvError {
@@ -179,6 +189,7 @@ impl fmt::Display for EnvError {
                 f,
                 "env `{env}` runs no ROM; leave env.rom (--rom) unset (it is for montezuma)"
             ),
+            EnvError::Python(why) => f.write_str(why),
         }
     }
 }
@@ -194,7 +205,8 @@ impl std::error::Error for EnvError {
             | EnvError::NoRom { .. }
             | EnvError::NotBuilt { .. }
             | EnvError::NoWarmup { .. }
-            | EnvError::Simulator(_) => None,
+            | EnvError::Simulator(_)
+            | EnvError::Python(_) => None,
         }
     }
 }
@@ -276,6 +288,12 @@ pub trait Env: Domain {
     /// time limit. Returns e_0.
     fn reset(&mut self, seed: u64) -> Embedding;
 
+    /// [`Env::reset`] for an env that can fail (a Python env that raises): the actor and
+    /// the replays start episodes through this.
+    fn try_reset(&mut self, seed: u64) -> Result<Embedding, StepError> {
+        Ok(self.reset(seed))
+    }
+
     /// Takes one action. Refused (and nothing changes) after the episode ended or for an
     /// action outside [`Domain::action_space`].
     fn step(&mut self, action: Action) -> Result<Transition, StepError>;
@@ -324,17 +342,34 @@ pub trait Env: Domain {
     }
 }
 
-/// The files an env is made from: a map (grid domains, point mazes) or a ROM (Atari); `None`
-/// for the paper's map and the cached ROM.
+/// What an env is made from beside its name: a map file (grid domains, point mazes), a ROM
+/// (Atari), a Gymnasium declaration; `None` for the paper's map and the cached ROM.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct EnvFiles<'a> {
     pub map: Option<&'a Path>,
     pub rom: Option<&'a Path>,
+    pub gymnasium: Option<&'a GymnasiumSpec>,
 }
 
 impl<'a> EnvFiles<'a> {
     pub fn map(map: Option<&'a Path>) -> Self {
-        Self { map, rom: None }
+        Self {
+            map,
+            ..Self::default()
+        }
+    }
+
+    /// All three, as a config's `[env]` names them.
+    pub fn new(
+        map: Option<&'a Path>,
+        rom: Option<&'a Path>,
+        gymnasium: Option<&'a GymnasiumSpec>,
+    ) -> Self {
+        Self {
+            map,
+            rom,
+            gymnasium,
+        }
     }
 }
 
@@ -361,6 +396,9 @@ pub fn make_env_from(
         no_map(name, files.map)?;
         return montezuma_env(files.rom, warmup);
     }
+    if name == gymnasium::NAME {
+        return gymnasium_env(gymnasium_spec(files)?, warmup);
+    }
     let map = files.map;
     let loaded = read_map(name, map)?;
     let source = loaded.as_ref().map(|(file, text)| MapSource { file, text });
@@ -373,7 +411,8 @@ pub fn make_env_from(
 }
 
 /// What [`make_env`] would refuse of `name`, `map` and `warmup`, found without a simulator
-/// (a build without the env's feature refuses the env itself, which this cannot see).
+/// (a build without the env's feature refuses the env itself, which this cannot see; a
+/// Gymnasium env's Python is checked by `dtsil-actor check-env`).
 pub fn check_env(name: &str, files: EnvFiles, warmup: Option<usize>) -> Result<(), EnvError> {
     check_warmup(name, warmup)?;
     no_rom(name, files.rom)?;
@@ -383,7 +422,21 @@ pub fn check_env(name: &str, files: EnvFiles, warmup: Option<usize>) -> Result<(
             .map(drop)
             .map_err(EnvError::Rom);
     }
-    make_domain(name, files.map).map(drop)
+    make_domain_from(name, files).map(drop)
+}
+
+/// The `[env.gymnasium]` a Gymnasium env needs, and that no other env takes.
+fn gymnasium_spec<'a>(files: EnvFiles<'a>) -> Result<&'a GymnasiumSpec, EnvError> {
+    if files.map.is_some() {
+        return Err(EnvError::Python(
+            "env `gymnasium` has no map file; leave env.map (--map) unset and declare the env in [env.gymnasium]".into(),
+        ));
+    }
+    files.gymnasium.ok_or_else(|| {
+        EnvError::Python(
+            "env `gymnasium` needs an [env.gymnasium] section: the env's id or factory, its embedding function, fields, sizes, actions and time limit (docs/usage.md#your-own-env-gymnasium)".into(),
+        )
+    })
 }
 
 fn no_map(name: &str, map: Option<&Path>) -> Result<(), EnvError> {
@@ -419,6 +472,19 @@ fn check_warmup(name: &str, warmup: Option<usize>) -> Result<(), EnvError> {
 /// behind it: what the learner and the plots need, in any build. (The point maze's is the
 /// reference kinematics, which nothing can step through a [`Domain`].)
 pub fn make_domain(name: &str, map: Option<&Path>) -> Result<Box<dyn Domain>, EnvError> {
+    make_domain_from(name, EnvFiles::map(map))
+}
+
+/// [`make_domain`] from all an env is made from: a Gymnasium env's domain is its
+/// declaration, without Python.
+pub fn make_domain_from(name: &str, files: EnvFiles) -> Result<Box<dyn Domain>, EnvError> {
+    if name == gymnasium::NAME {
+        let spec = gymnasium_spec(files)?;
+        return Ok(Box::new(
+            gymnasium::GymDomain::new(spec).map_err(EnvError::Python)?,
+        ));
+    }
+    let map = files.map;
     if name == montezuma::NAME {
         no_map(name, map)?;
         return Ok(Box::new(montezuma::Rules));
@@ -449,6 +515,22 @@ fn read_map(name: &str, map: Option<&Path>) -> Result<Option<(String, String)>, 
         Ok((path.display().to_string(), text))
     })
     .transpose()
+}
+
+/// A Gymnasium env in this process's Python.
+#[cfg(feature = "gymnasium")]
+fn gymnasium_env(spec: &GymnasiumSpec, warmup: Option<usize>) -> Result<Box<dyn Env>, EnvError> {
+    Ok(Box::new(gymnasium::python::GymEnv::new(spec, warmup)?))
+}
+
+#[cfg(not(feature = "gymnasium"))]
+fn gymnasium_env(spec: &GymnasiumSpec, _warmup: Option<usize>) -> Result<Box<dyn Env>, EnvError> {
+    gymnasium::GymDomain::new(spec).map_err(EnvError::Python)?;
+    Err(EnvError::NotBuilt {
+        env: gymnasium::NAME,
+        feature: "gymnasium",
+        setup: "the Python packages deploy/fetch-gymnasium.sh installs (deploy/local.sh does both)",
+    })
 }
 
 /// Montezuma's Revenge on ALE.

@@ -42,7 +42,8 @@ impl Replay {
             .collect()
     }
 
-    /// `{"return": R, "steps": [{"t", "action", "embedding", "reward", "done", details…}, …]}`,
+    /// `{"return": R, "start": e_0, "steps": [{"t", "action", "embedding", "reward", "done",
+    /// details…}, …]}`,
     /// whole numbers written as integers, keys in that order (details by name).
     pub fn to_json(&self) -> String {
         #[derive(Serialize)]
@@ -59,10 +60,12 @@ impl Replay {
         struct JsonReplay {
             #[serde(rename = "return")]
             total: Value,
+            start: Embedding,
             steps: Vec<JsonStep>,
         }
         let replay = JsonReplay {
             total: number(self.total_return()),
+            start: self.start,
             steps: self
                 .steps
                 .iter()
@@ -92,23 +95,21 @@ fn number(v: f64) -> Value {
     }
 }
 
-/// A step of the replay was refused; `replay` holds the steps before it.
+/// A step of the replay was refused, or the reset failed (`t` is `None`); `replay` holds
+/// the steps before it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayError {
     pub replay: Replay,
-    pub t: usize,
+    pub t: Option<usize>,
     pub error: StepError,
 }
 
 impl fmt::Display for ReplayError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "action {} of the list (t = {}): {}",
-            self.t + 1,
-            self.t,
-            self.error
-        )
+        match self.t {
+            Some(t) => write!(f, "action {} of the list (t = {t}): {}", t + 1, self.error),
+            None => write!(f, "the reset: {}", self.error),
+        }
     }
 }
 
@@ -126,8 +127,13 @@ pub fn replay_observing(
     actions: &[Action],
     mut observe: impl FnMut(&dyn Env),
 ) -> Result<Replay, ReplayError> {
+    let start = env.try_reset(seed).map_err(|error| ReplayError {
+        replay: Replay::default(),
+        t: None,
+        error,
+    })?;
     let mut replay = Replay {
-        start: env.reset(seed),
+        start,
         steps: Vec::with_capacity(actions.len()),
     };
     for (t, &action) in actions.iter().enumerate() {
@@ -141,7 +147,13 @@ pub fn replay_observing(
                 done: step.done,
                 details: env.details(),
             }),
-            Err(error) => return Err(ReplayError { replay, t, error }),
+            Err(error) => {
+                return Err(ReplayError {
+                    replay,
+                    t: Some(t),
+                    error,
+                });
+            }
         }
     }
     Ok(replay)

@@ -161,7 +161,7 @@ impl std::str::FromStr for Algo {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
-    /// `key-door-treasure`, `toy-montezuma`, `point-maze` or `montezuma`.
+    /// `key-door-treasure`, `toy-montezuma`, `point-maze`, `montezuma` or `gymnasium`.
     pub name: String,
     /// A map file of the domain's format instead of the paper's.
     pub map: Option<std::path::PathBuf>,
@@ -170,6 +170,9 @@ pub struct EnvConfig {
     /// Random actions before step 0 instead of the domain's number (Atari: the most raw
     /// no-op frames, 30 by default).
     pub warmup: Option<usize>,
+    /// `[env.gymnasium]`: the Gymnasium env of `name = "gymnasium"` and its embedding.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gymnasium: Option<protocol::gymnasium::GymnasiumSpec>,
 }
 
 impl Default for EnvConfig {
@@ -179,6 +182,7 @@ impl Default for EnvConfig {
             map: None,
             rom: None,
             warmup: None,
+            gymnasium: None,
         }
     }
 }

@@ -9,7 +9,7 @@ use crate::schedule::BetaSchedule;
 use crate::sil::{self, SilReplay};
 use crate::tensorboard::TensorboardLog;
 use crate::update::{self, Queued, UpdateInputs, UpdateState};
-use envs::{ActionSpace, Domain, make_domain};
+use envs::{ActionSpace, Domain, EnvFiles, make_domain_from};
 use experiment::config::{ExperimentConfig, LearnerDevice};
 use experiment::seed::{self, stream};
 use ipc::{Endpoint, IpcError, WeightsPublisher};
@@ -115,7 +115,14 @@ pub fn run_learner(
         path: run_dir.to_owned(),
         source,
     })?;
-    let env = make_domain(&config.env.name, config.env.map.as_deref())?;
+    let env = make_domain_from(
+        &config.env.name,
+        EnvFiles::new(
+            config.env.map.as_deref(),
+            config.env.rom.as_deref(),
+            config.env.gymnasium.as_ref(),
+        ),
+    )?;
     let pc = policy_config(&config, env.as_ref());
     let hyper = ppo_hyper(&config);
     let (mut trainer, state) = match resume {

@@ -11,6 +11,7 @@ pub mod embedding;
 pub mod episode;
 pub mod framed;
 pub mod frames;
+pub mod gymnasium;
 pub mod messages;
 pub mod metrics;
 pub mod rollout;

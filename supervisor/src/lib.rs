@@ -60,6 +60,7 @@ pub enum Cluster {
 pub fn supervise(plan: &Plan) -> Result<Summary, SupervisorError> {
     let config_text = validate::check(plan)?;
     prepare_run_folder(&plan.run_dir, &config_text)?;
+    check_gymnasium(plan)?;
     if let Some(demos) = &plan.demos {
         // A demonstration the env refuses stops the run before any process starts.
         demos_command(plan, demos, DemosStep::Check)?;
@@ -120,21 +121,13 @@ enum DemosStep {
 /// buffer's ledger refuses them as duplicates.
 fn demos_command(plan: &Plan, demos: &Path, step: DemosStep) -> Result<(), SupervisorError> {
     let log = plan.run_dir.join(DEMOS_LOG);
-    let mut command = Command::new(plan.bin_dir.join("dtsil-actor"));
-    command
-        .arg("demos")
-        .args(["--run", plan.run.as_str(), "--config"])
-        .arg(plan.run_dir.join(run_folder::CONFIG_FILE));
-    if step == DemosStep::Check {
-        command.arg("--check");
-    }
-    let output = command
-        .arg(demos)
-        .output()
-        .map_err(|source| SupervisorError::Start {
-            path: plan.bin_dir.join("dtsil-actor"),
-            source,
-        })?;
+    let output = actor_tool(plan, "demos", |command| {
+        command.args(["--run", plan.run.as_str()]);
+        if step == DemosStep::Check {
+            command.arg("--check");
+        }
+        command.arg(demos);
+    })?;
     let text = [output.stdout.as_slice(), output.stderr.as_slice()].concat();
     fs::write(&log, &text).map_err(|source| SupervisorError::Write {
         path: log.clone(),
@@ -151,15 +144,55 @@ fn demos_command(plan: &Plan, demos: &Path, step: DemosStep) -> Result<(), Super
         }
         return Ok(());
     }
+    Err(SupervisorError::Demos {
+        why: last_error(&output),
+    })
+}
+
+/// A Gymnasium env is made, reset and stepped once by `dtsil-actor check-env` before any
+/// process starts: the actor, not this binary, embeds the Python that runs it.
+fn check_gymnasium(plan: &Plan) -> Result<(), SupervisorError> {
+    if plan.config.env.name != envs::gymnasium::NAME {
+        return Ok(());
+    }
+    let output = actor_tool(plan, "check-env", |_| {})?;
+    if !output.status.success() {
+        return Err(SupervisorError::Env(envs::EnvError::Python(last_error(
+            &output,
+        ))));
+    }
+    tracing::info!("{}", String::from_utf8_lossy(&output.stdout).trim());
+    Ok(())
+}
+
+/// `dtsil-actor SUBCOMMAND --config <the run's config> …`, run to its end.
+fn actor_tool(
+    plan: &Plan,
+    subcommand: &str,
+    more: impl FnOnce(&mut Command),
+) -> Result<std::process::Output, SupervisorError> {
+    let actor = plan.bin_dir.join("dtsil-actor");
+    let mut command = Command::new(&actor);
+    command
+        .arg(subcommand)
+        .arg("--config")
+        .arg(plan.run_dir.join(run_folder::CONFIG_FILE));
+    more(&mut command);
+    command.output().map_err(|source| SupervisorError::Start {
+        path: actor,
+        source,
+    })
+}
+
+/// The last line a tool wrote on stderr, without its `error: `.
+fn last_error(output: &std::process::Output) -> String {
     let stderr = String::from_utf8_lossy(&output.stderr);
     let last = stderr
         .lines()
         .rev()
         .find(|l| !l.trim().is_empty())
         .unwrap_or("no message");
-    Err(SupervisorError::Demos {
-        why: last.trim_start_matches("error: ").to_owned(),
-    })
+    last.trim_start_matches("error: ").to_owned()
 }
 
 /// Where `demos_command` keeps what the replay printed.

@@ -64,10 +64,11 @@ fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
 /// line.
 fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
     let env = &config.env;
-    let files = envs::EnvFiles {
-        map: env.map.as_deref(),
-        rom: env.rom.as_deref(),
-    };
+    let files = envs::EnvFiles::new(
+        env.map.as_deref(),
+        env.rom.as_deref(),
+        env.gymnasium.as_ref(),
+    );
     envs::check_env(&env.name, files, env.warmup).map_err(SupervisorError::Env)
 }
 

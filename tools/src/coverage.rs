@@ -5,8 +5,8 @@
 use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::persist;
 use buffer_service::rooms::RoomTally;
-use envs::make_domain;
 use envs::render;
+use envs::{EnvFiles, make_domain_from};
 use experiment::config::ExperimentConfig;
 use image::RgbImage;
 use protocol::run_folder::{BUFFER_DIR, CONFIG_FILE};
@@ -34,7 +34,14 @@ pub struct Coverage {
 pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, Error> {
     let config = ExperimentConfig::load(&run_dir.join(CONFIG_FILE))?;
     // A new domain stands at its map's start: the objects drawn are those of an episode's.
-    let mut rooms = RoomTally::new(make_domain(&config.env.name, config.env.map.as_deref())?);
+    let mut rooms = RoomTally::new(make_domain_from(
+        &config.env.name,
+        EnvFiles::new(
+            config.env.map.as_deref(),
+            config.env.rom.as_deref(),
+            config.env.gymnasium.as_ref(),
+        ),
+    )?);
     let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX).map_err(|source| {
         Error::EpisodeLog {
             run_dir: run_dir.to_owned(),

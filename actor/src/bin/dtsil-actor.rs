@@ -29,6 +29,15 @@ enum Command {
     /// "noops"?, "start"?}) in the run's env and send them to its buffer service
     /// (`dtsil-run --demos` does this before training starts).
     Demos(DemosArgs),
+    /// Make the config's env as every actor will, reset it and take one action, and print
+    /// what it gave (`dtsil-run` asks this of a Gymnasium env before it starts any process).
+    CheckEnv(CheckEnvArgs),
+}
+
+#[derive(Args)]
+struct CheckEnvArgs {
+    #[command(flatten)]
+    config: experiment::cli::ConfigArgs,
 }
 
 #[derive(Args)]
@@ -65,9 +74,14 @@ struct ActArgs {
 #[derive(Args)]
 struct ReplayArgs {
     /// The environment: key-door-treasure, toy-montezuma, point-maze (built with the
-    /// `mujoco` feature) or montezuma (built with `atari`).
+    /// `mujoco` feature), montezuma (built with `atari`) or gymnasium (built with
+    /// `gymnasium`; the env is the one --config declares).
     #[arg(long, value_parser = env_name)]
     env: String,
+    /// gymnasium: the experiment config whose [env.gymnasium] declares the env (its
+    /// warm-up too, unless --warmup gives one).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// A map file in the environment's format (default: the paper's map).
     #[arg(long, value_name = "PATH")]
     map: Option<PathBuf>,
@@ -94,7 +108,7 @@ struct ReplayArgs {
     /// noise (point-maze).
     #[arg(long, value_name = "X,Y", value_parser = position, allow_hyphen_values = true)]
     start: Option<[f64; 2]>,
-    /// Print one JSON object {"return": R, "steps": [...]} instead of a table.
+    /// Print one JSON object {"return": R, "start": e_0, "steps": [...]} instead of a table.
     #[arg(long)]
     json: bool,
     /// Write a picture of the replayed trajectory to this PNG file.
@@ -149,6 +163,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay_command(args),
         Command::Run(args) => run_command(args),
         Command::Demos(args) => demos_command(args),
+        Command::CheckEnv(args) => check_env_command(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -217,12 +232,68 @@ fn demos_command(args: DemosArgs) -> Result<(), String> {
     Ok(())
 }
 
-fn replay_command(args: ReplayArgs) -> Result<(), String> {
-    let files = EnvFiles {
-        map: args.map.as_deref(),
-        rom: args.rom.as_deref(),
+/// An action as the command line writes it: `3`, or `dx:dy`.
+fn action_text(action: &Action) -> String {
+    match action {
+        Action::Discrete(a) => a.to_string(),
+        Action::Continuous([dx, dy]) => format!("{dx}:{dy}"),
+    }
+}
+
+/// One reset and one action in the config's env, as an actor makes it.
+fn check_env_command(args: CheckEnvArgs) -> Result<(), String> {
+    let config = args.config.load().map_err(|e| e.to_string())?;
+    let env = &config.env;
+    let files = EnvFiles::new(
+        env.map.as_deref(),
+        env.rom.as_deref(),
+        env.gymnasium.as_ref(),
+    );
+    let mut made = make_env_from(&env.name, files, env.warmup).map_err(|e| e.to_string())?;
+    let action = match made.action_space() {
+        envs::ActionSpace::Discrete { .. } => Action::Discrete(0),
+        envs::ActionSpace::Continuous { .. } => Action::Continuous([0.0, 0.0]),
     };
-    let mut env = make_env_from(&args.env, files, args.warmup).map_err(|e| e.to_string())?;
+    let done = replay(made.as_mut(), config.run.seed, &[action]).map_err(|e| e.to_string())?;
+    let step = &done.steps[0];
+    println!(
+        "{}: e_0 {}, after action {}: e_1 {} (fields {}), reward {}, done {}",
+        made.name(),
+        done.start,
+        action_text(&step.action),
+        step.embedding,
+        made.embedding_fields().join(", "),
+        step.reward,
+        step.done
+    );
+    Ok(())
+}
+
+/// The env a replay runs in: `--config`'s for gymnasium, else the named one.
+fn replay_env(args: &ReplayArgs) -> Result<Box<dyn Env>, String> {
+    let config = match &args.config {
+        Some(path) => Some(
+            experiment::config::ExperimentConfig::load_with(Some(path), &[])
+                .map_err(|e| e.to_string())?,
+        ),
+        None if args.env == envs::gymnasium::NAME => {
+            return Err(
+                "--env gymnasium needs --config FILE, whose [env.gymnasium] declares the env"
+                    .into(),
+            );
+        }
+        None => None,
+    };
+    let gymnasium = config.as_ref().and_then(|c| c.env.gymnasium.as_ref());
+    let warmup = args
+        .warmup
+        .or_else(|| config.as_ref().and_then(|c| c.env.warmup));
+    let files = EnvFiles::new(args.map.as_deref(), args.rom.as_deref(), gymnasium);
+    make_env_from(&args.env, files, warmup).map_err(|e| e.to_string())
+}
+
+fn replay_command(args: ReplayArgs) -> Result<(), String> {
+    let mut env = replay_env(&args)?;
     if let Some(start) = args.start {
         env.fix_start(start)?;
     }
@@ -292,10 +363,7 @@ fn write_table(
         details,
     } in &replay.steps
     {
-        let action = match action {
-            Action::Discrete(a) => a.to_string(),
-            Action::Continuous([dx, dy]) => format!("{dx}:{dy}"),
-        };
+        let action = action_text(action);
         let embedding = embedding.to_string();
         let details: String = details
             .iter()

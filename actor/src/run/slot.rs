@@ -97,7 +97,7 @@ impl Slot {
     }
 
     /// Starts a new episode: seeded reset (with the domain's warm-up) and a new
-    /// demonstration to follow.
+    /// demonstration to follow; `Err` where the env failed to reset (a Python env raised).
     pub fn begin_episode(
         &mut self,
         reset_seed: u64,
@@ -105,8 +105,8 @@ impl Slot {
         rules: FollowRules,
         header: EpisodeHeader,
         feature_dim: usize,
-    ) {
-        let start = self.env.reset(reset_seed);
+    ) -> Result<(), envs::StepError> {
+        let start = self.env.try_reset(reset_seed)?;
         let (demo_mode, demo) = demo.unwrap_or((DemoMode::None, Vec::new()));
         self.follower = DemoFollower::new(demo, &start, rules);
         self.demo_mode = demo_mode;
@@ -123,6 +123,7 @@ impl Slot {
             steps: Vec::with_capacity(self.env.time_limit()),
         };
         self.load_chunk(feature_dim);
+        Ok(())
     }
 
     /// Records one env step in the episode.
@@ -216,7 +217,8 @@ mod tests {
     fn begin(slot: &mut Slot, rules: FollowRules, demo: Vec<Embedding>) {
         let features = slot.env.feature_dim();
         let header = EpisodeHeader::default();
-        slot.begin_episode(0, Some((DemoMode::Explore, demo)), rules, header, features);
+        slot.begin_episode(0, Some((DemoMode::Explore, demo)), rules, header, features)
+            .unwrap();
     }
 
     #[test]

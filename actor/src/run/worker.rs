@@ -136,10 +136,11 @@ impl<'a> Actor<'a> {
         let k = config.actors.envs;
         let mut slots = Vec::with_capacity(k);
         for env_index in 0..k {
-            let files = EnvFiles {
-                map: config.env.map.as_deref(),
-                rom: config.env.rom.as_deref(),
-            };
+            let files = EnvFiles::new(
+                config.env.map.as_deref(),
+                config.env.rom.as_deref(),
+                config.env.gymnasium.as_ref(),
+            );
             let env = make_env_from(&config.env.name, files, config.env.warmup)?;
             // A restarted actor goes on from its next episode with fresh draws, not the
             // ones its first start made.
@@ -253,8 +254,8 @@ impl<'a> Actor<'a> {
             ..EpisodeHeader::default()
         };
         let reset_seed = slot.rng.random();
-        slot.begin_episode(reset_seed, demo, self.rules, header, self.feature_dim);
-        Ok(())
+        slot.begin_episode(reset_seed, demo, self.rules, header, self.feature_dim)
+            .map_err(|source| ActorError::Step { env: i, source })
     }
 
     /// One step of every env: one batched forward pass, an action per env (the policy's, or

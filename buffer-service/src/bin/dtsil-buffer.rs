@@ -113,7 +113,14 @@ fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
                     .join(run.as_str())
                     .join(protocol::run_folder::BUFFER_DIR)
             });
-            let env = envs::make_domain(&config.env.name, config.env.map.as_deref())?;
+            let env = envs::make_domain_from(
+                &config.env.name,
+                envs::EnvFiles::new(
+                    config.env.map.as_deref(),
+                    config.env.rom.as_deref(),
+                    config.env.gymnasium.as_ref(),
+                ),
+            )?;
             Ok(service::serve(&run, config.buffer, env, &data_dir)?)
         }
         Command::Ingest {
@@ -178,7 +185,14 @@ fn ingest(
     sample: Option<u64>,
     seed: u64,
 ) -> Result<(), Box<dyn Error>> {
-    let env = envs::make_domain(&config.env.name, config.env.map.as_deref())?;
+    let env = envs::make_domain_from(
+        &config.env.name,
+        envs::EnvFiles::new(
+            config.env.map.as_deref(),
+            config.env.rom.as_deref(),
+            config.env.gymnasium.as_ref(),
+        ),
+    )?;
     let mut core = BufferCore::new(TrajectoryBuffer::new(), config.buffer);
     core.know_env(env);
     for episode in jsonl::read_file(file)? {

@@ -84,22 +84,28 @@ fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), Confi
         assignment: assignment.to_owned(),
     };
     let (key, value) = assignment.split_once('=').ok_or_else(usage)?;
-    let (section, field) = key.trim().split_once('.').ok_or_else(usage)?;
+    // SECTION.KEY, or deeper: env.gymnasium.layout_seed, env.gymnasium.kwargs.size.
+    let path: Vec<&str> = key.trim().split('.').map(str::trim).collect();
+    let Some((field, sections)) = path.split_last().filter(|(_, s)| !s.is_empty()) else {
+        return Err(usage());
+    };
     let value = value.trim();
     let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
         .ok()
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| toml::Value::String(value.to_owned()));
-    let section = table
-        .entry(section.to_owned())
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    match section {
-        toml::Value::Table(t) => {
-            t.insert(field.to_owned(), parsed);
-            Ok(())
-        }
-        _ => Err(usage()),
+    let mut at = table;
+    for section in sections {
+        let entry = at
+            .entry(section.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        at = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(usage()),
+        };
     }
+    at.insert(field.to_string(), parsed);
+    Ok(())
 }
 
 /// toml's messages span several lines (a source excerpt); keep them on one.
@@ -301,6 +307,44 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/no/such.toml"), "{e}");
+    }
+
+    #[test]
+    fn gymnasium_sections_are_checked_and_overridden_by_dotted_keys() {
+        let config = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/minigrid_doorkey.toml"
+        );
+        let sets = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let c = ExperimentConfig::load_with(
+            Some(Path::new(config)),
+            &sets(&[
+                "env.gymnasium.layout_seed=7",
+                "env.gymnasium.kwargs.env_id=MiniGrid-DoorKey-8x8-v0",
+            ]),
+        )
+        .unwrap();
+        let spec = c.env.gymnasium.as_ref().unwrap();
+        assert_eq!(spec.layout_seed, 7);
+        assert_eq!(spec.kwargs["env_id"], "MiniGrid-DoorKey-8x8-v0");
+        assert_eq!(spec.kwargs["max_steps"], 640, "the other kwargs stay");
+        // The effective config reads back as itself, as the members read it.
+        assert_eq!(
+            ExperimentConfig::parse(&toml::to_string(&c).unwrap()).unwrap(),
+            c
+        );
+        let wrong = |sets_: &[&str]| {
+            ExperimentConfig::load_with(Some(Path::new(config)), &sets(sets_))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(wrong(&["env.gymnasium.sizes=[16]"]).contains("5 fields and 1 sizes"));
+        assert!(wrong(&["env.name=key-door-treasure"]).contains("takes no [env.gymnasium]"));
+        let e = ExperimentConfig::parse("[env]\nname = \"gymnasium\"\n").unwrap_err();
+        assert!(
+            e.to_string().contains("needs an [env.gymnasium] section"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -27,6 +27,7 @@ impl ExperimentConfig {
                 return Err(format!("{key} = 0 is out of range: it must be at least 1"));
             }
         }
+        self.validate_gymnasium()?;
         if self.run.hold_steps > 0 && self.run.stop_avg_return.is_none() {
             return Err(format!(
                 "run.hold_steps = {} needs a target to hold: set run.stop_avg_return too",
@@ -133,5 +134,24 @@ impl ExperimentConfig {
             return Err("buffer.snapshot_interval_s must be at least 1".into());
         }
         Ok(())
+    }
+}
+
+impl ExperimentConfig {
+    /// `[env.gymnasium]` is there exactly when `env.name` is `gymnasium`, and well formed.
+    fn validate_gymnasium(&self) -> Result<(), String> {
+        let is_gym = self.env.name == protocol::gymnasium::NAME;
+        match &self.env.gymnasium {
+            None if is_gym => Err(
+                "env.name = \"gymnasium\" needs an [env.gymnasium] section: the env's id or factory, its embedding function, fields, sizes, actions and time_limit (docs/usage.md#your-own-env-gymnasium)"
+                    .into(),
+            ),
+            Some(_) if !is_gym => Err(format!(
+                "env.name = {:?} takes no [env.gymnasium] section; remove it, or set env.name = \"gymnasium\"",
+                self.env.name
+            )),
+            Some(spec) => spec.problem().map_or(Ok(()), Err),
+            None => Ok(()),
+        }
     }
 }
