@@ -21,7 +21,7 @@
 #           second iceoryx2 prefix, zenoh over TCP on 127.0.0.1): env steps/s, policy lag.
 #   actors: e2e with --actors-per-core 0.5, 1, 2 and 4, on Key-Door-Treasure and Toy
 #           Montezuma, as one table.
-#   gymnasium: e2e on GYM_CONFIG (default configs/minigrid_doorkey.toml) with one actor, so
+#   gymnasium: e2e on GYM_CONFIG (default configs/minigrid_keycorridor.toml) with one actor, so
 #           its env steps/s are one actor core's, then deploy/gym-random-loop.py: a plain
 #           Python loop stepping the same env with random actions (the reference), on one
 #           core, in the same run.
@@ -180,7 +180,7 @@ EOF
 }
 
 bench_gymnasium() {
-    local config="${GYM_CONFIG:-configs/minigrid_doorkey.toml}"
+    local config="${GYM_CONFIG:-configs/minigrid_keycorridor.toml}"
     DTSIL_GYMNASIUM_VENV="${DTSIL_GYMNASIUM_VENV:-$(deploy/fetch-gymnasium.sh)}"
     export DTSIL_GYMNASIUM_VENV
     # The actor last, with the feature: the workspace's build would replace it without.

@@ -85,11 +85,7 @@ pub struct Replayed {
 /// Each demonstration replayed in the config's env, as the episode the buffer takes:
 /// episode i of env 0 of [`DEMO_ACTOR`].
 pub fn replay_all(config: &ExperimentConfig, demos: &[Demo]) -> Result<Vec<Replayed>, DemoError> {
-    let files = EnvFiles::new(
-        config.env.map.as_deref(),
-        config.env.rom.as_deref(),
-        config.env.gymnasium.as_ref(),
-    );
+    let files = EnvFiles::from(config.env.files());
     demos
         .iter()
         .enumerate()

@@ -375,13 +375,7 @@ fn a_gymnasium_run_learns_the_corridor() {
     assert_eq!(summary["rejected"], json!({}), "{summary}");
     assert_eq!(summary["ended_by"], "target return", "{summary}");
     for episode in integration_tests::dump(&run_dir, 200) {
-        for e in episode["embeddings"].as_array().unwrap() {
-            let e: Vec<i64> = e
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_i64().unwrap())
-                .collect();
+        for e in integration_tests::embeddings_of(&episode) {
             // (cell, return level): the return times 4, so 0, the bonus's 1, and 5 at the end.
             assert!(
                 e.len() == 2 && (0..8).contains(&e[0]) && [0, 1, 5].contains(&e[1]),

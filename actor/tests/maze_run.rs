@@ -25,13 +25,7 @@ fn a_point_maze_run_trains_on_continuous_actions_end_to_end() {
             assert_eq!(a.len(), 2);
             assert!(a.iter().all(|v| v.as_f64().unwrap().is_finite()), "{a:?}");
         }
-        for e in episode["embeddings"].as_array().unwrap() {
-            let e: Vec<i64> = e
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_i64().unwrap())
-                .collect();
+        for e in integration_tests::embeddings_of(episode) {
             assert!(
                 e.len() == 3 && (0..22).contains(&e[0]) && (0..22).contains(&e[1]),
                 "{e:?}"

@@ -358,12 +358,22 @@ impl<'a> EnvFiles<'a> {
             ..Self::default()
         }
     }
+}
 
-    /// All three, as a config's `[env]` names them.
-    pub fn new(
-        map: Option<&'a Path>,
-        rom: Option<&'a Path>,
-        gymnasium: Option<&'a GymnasiumSpec>,
+/// All three, as a config's `[env]` names them (`config.env.files().into()`).
+impl<'a>
+    From<(
+        Option<&'a Path>,
+        Option<&'a Path>,
+        Option<&'a GymnasiumSpec>,
+    )> for EnvFiles<'a>
+{
+    fn from(
+        (map, rom, gymnasium): (
+            Option<&'a Path>,
+            Option<&'a Path>,
+            Option<&'a GymnasiumSpec>,
+        ),
     ) -> Self {
         Self {
             map,

@@ -400,7 +400,7 @@ fn make_env_knows_both_domains_and_names_the_valid_ones() {
     assert!(matches!(err, EnvError::UnknownEnv(_)));
     assert_eq!(
         err.to_string(),
-        "unknown env `pitfall`; valid names are: key-door-treasure, toy-montezuma, point-maze, montezuma"
+        "unknown env `pitfall`; valid names are: key-door-treasure, toy-montezuma, point-maze, montezuma, gymnasium"
     );
     fn is_send<T: Send>(_: &T) {}
     is_send(&env);

@@ -175,6 +175,24 @@ pub struct EnvConfig {
     pub gymnasium: Option<protocol::gymnasium::GymnasiumSpec>,
 }
 
+/// What an env is made from beside its name: the map file, the ROM, the Gymnasium
+/// declaration (envs::EnvFiles takes these, `config.env.files().into()`).
+pub type EnvSources<'a> = (
+    Option<&'a std::path::Path>,
+    Option<&'a std::path::Path>,
+    Option<&'a protocol::gymnasium::GymnasiumSpec>,
+);
+
+impl EnvConfig {
+    pub fn files(&self) -> EnvSources<'_> {
+        (
+            self.map.as_deref(),
+            self.rom.as_deref(),
+            self.gymnasium.as_ref(),
+        )
+    }
+}
+
 impl Default for EnvConfig {
     fn default() -> Self {
         Self {

@@ -115,14 +115,7 @@ pub fn run_learner(
         path: run_dir.to_owned(),
         source,
     })?;
-    let env = make_domain_from(
-        &config.env.name,
-        EnvFiles::new(
-            config.env.map.as_deref(),
-            config.env.rom.as_deref(),
-            config.env.gymnasium.as_ref(),
-        ),
-    )?;
+    let env = make_domain_from(&config.env.name, EnvFiles::from(config.env.files()))?;
     let pc = policy_config(&config, env.as_ref());
     let hyper = ppo_hyper(&config);
     let (mut trainer, state) = match resume {

@@ -64,11 +64,7 @@ fn config_text(config: &ExperimentConfig) -> Result<String, SupervisorError> {
 /// line.
 fn check_env(config: &ExperimentConfig) -> Result<(), SupervisorError> {
     let env = &config.env;
-    let files = envs::EnvFiles::new(
-        env.map.as_deref(),
-        env.rom.as_deref(),
-        env.gymnasium.as_ref(),
-    );
+    let files = envs::EnvFiles::from(env.files());
     envs::check_env(&env.name, files, env.warmup).map_err(SupervisorError::Env)
 }
 

@@ -433,6 +433,22 @@ pub fn dump(dir: &Path, limit: usize) -> Vec<Value> {
         .collect()
 }
 
+/// An episode's e_0, e_1, … as `dump` prints them, each a list of integers.
+pub fn embeddings_of(episode: &Value) -> Vec<Vec<i64>> {
+    episode["embeddings"]
+        .as_array()
+        .expect("an episode has embeddings")
+        .iter()
+        .map(|e| {
+            e.as_array()
+                .expect("an embedding is a list")
+                .iter()
+                .map(|v| v.as_i64().expect("an embedding holds integers"))
+                .collect()
+        })
+        .collect()
+}
+
 /// True once no process of `run` is left.
 pub fn no_process_of(run: &str) -> bool {
     processes_of(run).is_empty()

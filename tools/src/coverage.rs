@@ -36,11 +36,7 @@ pub fn coverage(run_dir: &Path, points: &[u64]) -> Result<Vec<Coverage>, Error> 
     // A new domain stands at its map's start: the objects drawn are those of an episode's.
     let mut rooms = RoomTally::new(make_domain_from(
         &config.env.name,
-        EnvFiles::new(
-            config.env.map.as_deref(),
-            config.env.rom.as_deref(),
-            config.env.gymnasium.as_ref(),
-        ),
+        EnvFiles::from(config.env.files()),
     )?);
     let episodes = persist::read_log(&run_dir.join(BUFFER_DIR), usize::MAX).map_err(|source| {
         Error::EpisodeLog {

@@ -88,6 +88,15 @@ fn thousands(x: f64) -> String {
     if x < 0.0 { format!("-{out}") } else { out }
 }
 
+/// A goal return: 11,600, or 0.1.
+fn goal(x: f64) -> String {
+    if x.fract() == 0.0 {
+        thousands(x)
+    } else {
+        number(x)
+    }
+}
+
 /// Env steps as a reader takes them in: 188k, 37.6M.
 fn env_steps(x: f64) -> String {
     if x >= 1e6 {
@@ -114,12 +123,43 @@ fn field(summaries: &[Value], name: &str) -> Vec<f64> {
     summaries.iter().filter_map(|s| s[name].as_f64()).collect()
 }
 
-/// The summaries whose best return reached `goal`.
-fn reaching(summaries: &[Value], goal: f64) -> Vec<Value> {
-    summaries
+/// When a run's best return first reached a goal: env steps and wall seconds.
+struct Reached {
+    steps: Option<f64>,
+    wall_s: Option<f64>,
+}
+
+/// The runs whose best return reached `goal`, with when it first did. A run whose final
+/// best is the goal has it in its summary (`steps_to_best`, `wall_s_to_best`); one that went
+/// past the goal (a first success, then better ones) has it in its metrics.jsonl beside its
+/// summary: the first update whose `best_return` is at least the goal.
+fn reaching(files: &[PathBuf], summaries: &[Value], goal: f64) -> Vec<Reached> {
+    files
         .iter()
-        .filter(|s| s["best_return"].as_f64().is_some_and(|b| b >= goal))
-        .cloned()
+        .zip(summaries)
+        .filter_map(|(file, s)| {
+            let best = s["best_return"].as_f64().filter(|&b| b >= goal)?;
+            let from_summary = Reached {
+                steps: s["steps_to_best"].as_f64(),
+                wall_s: s["wall_s_to_best"].as_f64(),
+            };
+            if best == goal {
+                return Some(from_summary);
+            }
+            let metrics = file.with_file_name(protocol::run_folder::METRICS_FILE);
+            let first = protocol::metrics::read_metrics(&metrics)
+                .ok()
+                .and_then(|lines| {
+                    lines
+                        .into_iter()
+                        .find(|m| m.best_return.is_some_and(|b| b >= goal))
+                })
+                .map(|m| Reached {
+                    steps: Some(m.env_steps as f64),
+                    wall_s: Some(m.wall_s),
+                });
+            Some(first.unwrap_or(from_summary))
+        })
         .collect()
 }
 
@@ -132,7 +172,8 @@ pub fn methods(optimum: f64, groups: &[(String, Vec<PathBuf>)]) -> Result<String
     );
     for (label, files) in groups {
         let summaries = read_summaries(files)?;
-        let reached = reaching(&summaries, optimum);
+        let reached = reaching(files, &summaries, optimum);
+        let steps: Vec<f64> = reached.iter().filter_map(|r| r.steps).collect();
         writeln!(
             out,
             "| {label} | {} | {} | {} | {} | {}/{} | {} |",
@@ -142,7 +183,7 @@ pub fn methods(optimum: f64, groups: &[(String, Vec<PathBuf>)]) -> Result<String
             spread(&field(&summaries, "distinct_embeddings"), mean),
             reached.len(),
             summaries.len(),
-            spread(&field(&reached, "steps_to_best"), median),
+            spread(&steps, median),
         )
         .expect("a String takes writes");
     }
@@ -201,8 +242,11 @@ pub fn headline(manifest: &Path, root: &Path) -> Result<String, Error> {
             }
         }
         let pattern = root.join(&row.runs).to_string_lossy().into_owned();
-        let summaries = read_summaries(&expand_glob(&pattern)?)?;
-        let reached = reaching(&summaries, row.goal);
+        let files = expand_glob(&pattern)?;
+        let summaries = read_summaries(&files)?;
+        let reached = reaching(&files, &summaries, row.goal);
+        let steps: Vec<f64> = reached.iter().filter_map(|r| r.steps).collect();
+        let wall: Vec<f64> = reached.iter().filter_map(|r| r.wall_s).collect();
         writeln!(
             out,
             "| [{}]({}) | {} | {} of {} reach {} | {} | {} | [{}]({}) | [{} run{}]({}) |",
@@ -211,9 +255,9 @@ pub fn headline(manifest: &Path, root: &Path) -> Result<String, Error> {
             row.paper,
             reached.len(),
             summaries.len(),
-            thousands(row.goal),
-            spread_with(&field(&reached, "steps_to_best"), median, env_steps),
-            spread_with(&field(&reached, "wall_s_to_best"), median, duration),
+            goal(row.goal),
+            spread_with(&steps, median, env_steps),
+            spread_with(&wall, median, duration),
             Path::new(&row.config)
                 .file_name()
                 .map_or(row.config.clone(), |n| n.to_string_lossy().into_owned()),
@@ -258,6 +302,37 @@ config = "c.toml"
 runs = "runs/s*/summary.json"
 data = "runs"
 "#;
+
+    #[test]
+    fn a_run_past_its_goal_reached_it_at_its_first_metrics_line_there() {
+        let dir = scratch("first");
+        summary(&dir, "s0", 0.9, 5_000, 50.0);
+        summary(&dir, "s1", 0.1, 7_000, 70.0);
+        let lines: String = [(1_000, 0.0, 10.0), (2_000, 0.4, 20.0), (5_000, 0.9, 50.0)]
+            .iter()
+            .map(|&(steps, best, wall)| {
+                let m = protocol::metrics::Metrics {
+                    env_steps: steps,
+                    best_return: Some(best),
+                    wall_s: wall,
+                    ..Default::default()
+                };
+                serde_json::to_string(&m).unwrap() + "\n"
+            })
+            .collect();
+        std::fs::write(dir.join("runs/s0/metrics.jsonl"), lines).unwrap();
+        let files: Vec<PathBuf> = ["s0", "s1"]
+            .iter()
+            .map(|r| dir.join("runs").join(r).join("summary.json"))
+            .collect();
+        let table = methods(0.1, &[("DTSIL".into(), files)]).unwrap();
+        // s0 went past 0.1 at 2,000 env steps; s1's best is 0.1, at its steps_to_best.
+        let row = table.lines().nth(2).unwrap();
+        assert!(row.ends_with("| 2/2 | 4500 (2000–7000) |"), "{row}");
+        assert_eq!(goal(0.1), "0.10");
+        assert_eq!(goal(11_600.0), "11,600");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_headline_row_counts_the_runs_at_the_goal_and_their_median() {

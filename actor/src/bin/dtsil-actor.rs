@@ -244,11 +244,7 @@ fn action_text(action: &Action) -> String {
 fn check_env_command(args: CheckEnvArgs) -> Result<(), String> {
     let config = args.config.load().map_err(|e| e.to_string())?;
     let env = &config.env;
-    let files = EnvFiles::new(
-        env.map.as_deref(),
-        env.rom.as_deref(),
-        env.gymnasium.as_ref(),
-    );
+    let files = EnvFiles::from(env.files());
     let mut made = make_env_from(&env.name, files, env.warmup).map_err(|e| e.to_string())?;
     let action = match made.action_space() {
         envs::ActionSpace::Discrete { .. } => Action::Discrete(0),
@@ -288,7 +284,7 @@ fn replay_env(args: &ReplayArgs) -> Result<Box<dyn Env>, String> {
     let warmup = args
         .warmup
         .or_else(|| config.as_ref().and_then(|c| c.env.warmup));
-    let files = EnvFiles::new(args.map.as_deref(), args.rom.as_deref(), gymnasium);
+    let files = EnvFiles::from((args.map.as_deref(), args.rom.as_deref(), gymnasium));
     make_env_from(&args.env, files, warmup).map_err(|e| e.to_string())
 }
 

@@ -136,11 +136,7 @@ impl<'a> Actor<'a> {
         let k = config.actors.envs;
         let mut slots = Vec::with_capacity(k);
         for env_index in 0..k {
-            let files = EnvFiles::new(
-                config.env.map.as_deref(),
-                config.env.rom.as_deref(),
-                config.env.gymnasium.as_ref(),
-            );
+            let files = EnvFiles::from(config.env.files());
             let env = make_env_from(&config.env.name, files, config.env.warmup)?;
             // A restarted actor goes on from its next episode with fresh draws, not the
             // ones its first start made.

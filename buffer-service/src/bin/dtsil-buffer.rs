@@ -113,14 +113,8 @@ fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
                     .join(run.as_str())
                     .join(protocol::run_folder::BUFFER_DIR)
             });
-            let env = envs::make_domain_from(
-                &config.env.name,
-                envs::EnvFiles::new(
-                    config.env.map.as_deref(),
-                    config.env.rom.as_deref(),
-                    config.env.gymnasium.as_ref(),
-                ),
-            )?;
+            let env =
+                envs::make_domain_from(&config.env.name, envs::EnvFiles::from(config.env.files()))?;
             Ok(service::serve(&run, config.buffer, env, &data_dir)?)
         }
         Command::Ingest {
@@ -185,14 +179,7 @@ fn ingest(
     sample: Option<u64>,
     seed: u64,
 ) -> Result<(), Box<dyn Error>> {
-    let env = envs::make_domain_from(
-        &config.env.name,
-        envs::EnvFiles::new(
-            config.env.map.as_deref(),
-            config.env.rom.as_deref(),
-            config.env.gymnasium.as_ref(),
-        ),
-    )?;
+    let env = envs::make_domain_from(&config.env.name, envs::EnvFiles::from(config.env.files()))?;
     let mut core = BufferCore::new(TrajectoryBuffer::new(), config.buffer);
     core.know_env(env);
     for episode in jsonl::read_file(file)? {

@@ -45,15 +45,8 @@ fn run(cli: &Cli) -> Result<(), String> {
         )
     })?;
     learner::explain::check_policy(trainer.config())?;
-    let env = envs::make_domain_from(
-        &config.env.name,
-        envs::EnvFiles::new(
-            config.env.map.as_deref(),
-            config.env.rom.as_deref(),
-            config.env.gymnasium.as_ref(),
-        ),
-    )
-    .map_err(|e| e.to_string())?;
+    let env = envs::make_domain_from(&config.env.name, envs::EnvFiles::from(config.env.files()))
+        .map_err(|e| e.to_string())?;
     let rules = FollowRules::of(&config.dtsil);
     let (followed, _) = departures::last_followed(
         &args.data_dir,
