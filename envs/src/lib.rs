@@ -342,6 +342,24 @@ pub trait Env: Domain {
     }
 }
 
+/// The policy's input for a demonstration chunk (§4.1's g_{u+1..u+m}), row by row in `out`:
+/// [`Domain::features`] of each embedding, `feature_dim` floats, and zeros where the chunk
+/// has none (past the demonstration's end); as many rows as `out` holds. The actor feeds
+/// these when acting and the learner when it replays an SL window, so both see one input.
+pub fn chunk_features<'e>(
+    env: &dyn Domain,
+    rows: impl IntoIterator<Item = Option<&'e Embedding>>,
+    feature_dim: usize,
+    out: &mut [f32],
+) {
+    out.fill(0.0);
+    for (row, e) in out.chunks_exact_mut(feature_dim).zip(rows) {
+        if let Some(e) = e {
+            env.features(e, row);
+        }
+    }
+}
+
 /// What an env is made from beside its name: a map file (grid domains, point mazes), a ROM
 /// (Atari), a Gymnasium declaration; `None` for the paper's map and the cached ROM.
 #[derive(Debug, Clone, Copy, Default)]

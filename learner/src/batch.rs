@@ -290,21 +290,17 @@ pub fn sl_batch(windows: &[SlWindow], env: &dyn Domain, layout: &Layout) -> Sequ
     batch
 }
 
-/// A chunk's features into `out` (demo_len × F): a row per embedding, zero rows where the
-/// chunk is padded (`None`) or runs out.
+/// A chunk's features into `out` (demo_len × F), as the actor feeds them
+/// ([`envs::chunk_features`]): a row per embedding, zero rows where the chunk is padded
+/// (`None`) or runs out.
 pub(crate) fn chunk_features<'e>(
     env: &dyn Domain,
     rows: impl IntoIterator<Item = Option<&'e Embedding>>,
     layout: &Layout,
     out: &mut [f32],
 ) {
-    let f = layout.feature_dim;
-    out.fill(0.0);
-    for (row, e) in rows.into_iter().take(layout.demo_len).enumerate() {
-        if let Some(e) = e {
-            env.features(e, &mut out[row * f..(row + 1) * f]);
-        }
-    }
+    let rows = rows.into_iter().take(layout.demo_len);
+    envs::chunk_features(env, rows, layout.feature_dim, out);
 }
 
 /// Whether frames of `frame_len` bytes in stacks of `stack` are observations of shape `o`.

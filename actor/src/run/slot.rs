@@ -82,15 +82,15 @@ impl Slot {
 
     /// Fills `chunk_features` from the follower's current chunk.
     pub fn load_chunk(&mut self, feature_dim: usize) {
-        self.chunk_features.clear();
-        let mut row = vec![0.0; feature_dim];
-        for e in self.follower.chunk() {
-            match e {
-                Some(e) => self.env.features(e, &mut row),
-                None => row.fill(0.0),
-            }
-            self.chunk_features.extend_from_slice(&row);
-        }
+        let rows = self.follower.chunk().count();
+        self.chunk_features.resize(rows * feature_dim, 0.0);
+        let env: &dyn envs::Domain = &*self.env;
+        envs::chunk_features(
+            env,
+            self.follower.chunk(),
+            feature_dim,
+            &mut self.chunk_features,
+        );
         self.needs_encoding = true;
         self.segment_chunk = None;
         self.reset_next = true;
