@@ -80,12 +80,14 @@ fn sample_demo(c: &mut Criterion) {
         ..BufferConfig::default()
     };
     let mut rng = ChaCha8Rng::seed_from_u64(4);
+    // An actor asks for its episode's start.
+    let start = buffer.state().from_start.keys().next().copied();
     let mut group = c.benchmark_group("alg3_sample_demo");
     group.bench_function("explore", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &explore, &mut rng))
+        b.iter(|| sampling::sample_demo(&buffer, &explore, start.as_ref(), &mut rng))
     });
     group.bench_function("imitate_top_1pct", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &imitate, &mut rng))
+        b.iter(|| sampling::sample_demo(&buffer, &imitate, start.as_ref(), &mut rng))
     });
     group.finish();
 }

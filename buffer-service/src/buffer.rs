@@ -2,11 +2,15 @@
 //!
 //! Each accepted episode is stored once; an entry's trajectory τ is a prefix of one stored
 //! episode, so memory grows with the distinct episodes still referenced, not with
-//! entries × trajectory length. An episode no entry points at any more is freed.
+//! entries × trajectory length. An episode no entry points at any more is freed. Beside
+//! Alg. 2's entries the buffer keeps, per start e_0, the best trajectory of the episodes
+//! that started there: the demonstration an agent that starts there imitates.
 
 mod state;
 
-pub use state::{BufferState, Entry, EpisodeKey, RECENT_EPISODES, StateError, StoredEpisode};
+pub use state::{
+    BufferState, Entry, EpisodeKey, RECENT_EPISODES, StateError, StoredEpisode, StoredPrefix,
+};
 
 use crate::rank::Ranking;
 use crate::sum_tree::SumTree;
@@ -70,6 +74,8 @@ impl TrajectoryBuffer {
     /// e_t becomes e_t's trajectory if e_t is new, or if it has a higher return than the
     /// stored one, or the same return in fewer steps; n(e_t) += 1 on every visit.
     /// e_0 is not stored (it is the start, reached by no action), only counted in N(e).
+    /// The episode's best prefix, by the same order, becomes its start's best trajectory
+    /// where it is better than the one held.
     pub fn update(&mut self, episode: &Episode) {
         self.update_with_frames(episode, None);
     }
@@ -87,14 +93,22 @@ impl TrajectoryBuffer {
         let mut refs = 0u32;
         let mut used_steps = 0usize;
         let mut touched = Vec::new();
+        let mut best_prefix: Option<StoredPrefix> = None;
         for (t, step) in episode.steps.iter().enumerate() {
             ret += step.reward as f64;
             let length = t as u32 + 1;
+            let prefix = StoredPrefix {
+                episode: key,
+                length,
+                ret,
+            };
+            if best_prefix.is_none_or(|best| prefix.is_better_than(&best)) {
+                best_prefix = Some(prefix);
+            }
             let i = match self.index.get(&step.embedding) {
                 Some(&i) => {
                     let old = self.state.entries[i];
-                    let better = ret > old.ret || (ret == old.ret && length < old.length);
-                    if better {
+                    if prefix.is_better_than(&old.trajectory()) {
                         if old.episode == key {
                             refs -= 1;
                         } else {
@@ -131,6 +145,17 @@ impl TrajectoryBuffer {
                 }
             };
             touched.push(i);
+        }
+        if let Some(prefix) = best_prefix {
+            let held = self.state.from_start.get(&episode.start).copied();
+            if held.is_none_or(|held| prefix.is_better_than(&held)) {
+                if let Some(held) = held {
+                    self.release(held.episode);
+                }
+                self.state.from_start.insert(episode.start, prefix);
+                refs += 1;
+                used_steps = used_steps.max(prefix.length as usize);
+            }
         }
         self.total_visits += episode.steps.len() as u64;
         // One sum-tree update per distinct entry, however often the episode revisited it.
@@ -174,7 +199,7 @@ impl TrajectoryBuffer {
             .state
             .episodes
             .get_mut(&key)
-            .expect("an entry points at a stored episode");
+            .expect("an entry or a start points at a stored episode");
         stored.refs -= 1;
         if stored.refs == 0 {
             let bytes = stored.bytes();
@@ -201,23 +226,45 @@ impl TrajectoryBuffer {
 
     /// The trajectory τ of entry `i`: its start and its steps.
     pub fn trajectory(&self, i: usize) -> (Embedding, &[Step]) {
-        let entry = &self.state.entries[i];
-        let stored = &self.state.episodes[&entry.episode];
-        (stored.start, &stored.steps[..entry.length as usize])
+        self.prefix(&self.state.entries[i].trajectory())
     }
 
-    /// o_t before each step of entry `i`'s stored episode, when its frames came with it.
-    pub fn trajectory_frames(&self, i: usize) -> Option<&PackedFrames> {
-        let entry = &self.state.entries[i];
-        self.state.episodes[&entry.episode].frames.as_ref()
+    /// A held trajectory's start and steps.
+    pub fn prefix(&self, prefix: &StoredPrefix) -> (Embedding, &[Step]) {
+        let stored = &self.state.episodes[&prefix.episode];
+        (stored.start, &stored.steps[..prefix.length as usize])
+    }
+
+    /// o_t before each step of a held trajectory's episode, when its frames came with it.
+    pub fn prefix_frames(&self, prefix: &StoredPrefix) -> Option<&PackedFrames> {
+        self.state.episodes[&prefix.episode].frames.as_ref()
+    }
+
+    /// e_0 … e_|τ| of a held trajectory.
+    pub fn prefix_embeddings(&self, prefix: &StoredPrefix) -> Vec<Embedding> {
+        let (start, steps) = self.prefix(prefix);
+        std::iter::once(start)
+            .chain(steps.iter().map(|s| s.embedding))
+            .collect()
     }
 
     /// e_0 … e_|τ| of entry `i`'s trajectory.
     pub fn trajectory_embeddings(&self, i: usize) -> Vec<Embedding> {
-        let (start, steps) = self.trajectory(i);
-        std::iter::once(start)
-            .chain(steps.iter().map(|s| s.embedding))
-            .collect()
+        self.prefix_embeddings(&self.state.entries[i].trajectory())
+    }
+
+    /// The best trajectory of the episodes that started at `start`.
+    pub fn best_from_start(&self, start: &Embedding) -> Option<StoredPrefix> {
+        self.state.from_start.get(start).copied()
+    }
+
+    /// The starts with a best trajectory, in embedding order, each with N(e_0), how many
+    /// episodes started there.
+    pub fn starts(&self) -> impl Iterator<Item = (&Embedding, u64)> + '_ {
+        self.state.from_start.keys().map(|start| {
+            let visits = self.state.start_visits.get(start).copied().unwrap_or(0);
+            (start, visits)
+        })
     }
 
     pub fn detail(&self, embedding: &Embedding) -> Option<EntryDetail> {
@@ -445,9 +492,31 @@ pub(crate) mod tests {
                 prop_assert_eq!(steps.last().unwrap().embedding, e);
                 prop_assert_eq!(steps.iter().map(|s| s.reward as f64).sum::<f64>(), ret);
             }
-            // Every held episode is referenced, by exactly `refs` entries.
+            // Per start, the best (return, length) over every prefix of its episodes.
+            let mut from_start: HashMap<Embedding, (f64, u32)> = HashMap::new();
+            for ep in &episodes {
+                let mut ret = 0.0f64;
+                for (t, s) in ep.steps.iter().enumerate() {
+                    ret += s.reward as f64;
+                    let len = t as u32 + 1;
+                    let best = from_start.entry(ep.start).or_insert((ret, len));
+                    if ret > best.0 || (ret == best.0 && len < best.1) {
+                        *best = (ret, len);
+                    }
+                }
+            }
+            prop_assert_eq!(b.state().from_start.len(), from_start.len());
+            for (start, (ret, len)) in from_start {
+                let prefix = b.best_from_start(&start).unwrap();
+                prop_assert_eq!((prefix.ret, prefix.length), (ret, len));
+                let (held_start, steps) = b.prefix(&prefix);
+                prop_assert_eq!(held_start, start);
+                prop_assert_eq!(steps.iter().map(|s| s.reward as f64).sum::<f64>(), ret);
+            }
+            // Every held episode is referenced, by exactly `refs` entries and starts.
             let mut refs: HashMap<u64, u32> = HashMap::new();
             for entry in b.entries() { *refs.entry(entry.episode).or_default() += 1; }
+            for prefix in b.state().from_start.values() { *refs.entry(prefix.episode).or_default() += 1; }
             prop_assert_eq!(refs.len(), b.episodes_held());
             for (k, r) in refs { prop_assert_eq!(b.state().episodes[&k].refs, r); }
             prop_assert_eq!(b.total_visits(), b.entries().iter().map(|e| e.n).sum::<u64>());

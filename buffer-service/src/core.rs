@@ -211,9 +211,10 @@ impl BufferCore {
     pub fn answer(&self, request: &BufferRequest) -> BufferResponse {
         let b = &self.buffer;
         match request {
-            BufferRequest::Demo { seed } => BufferResponse::Demo(sampling::sample_demo(
+            BufferRequest::Demo { seed, start } => BufferResponse::Demo(sampling::sample_demo(
                 b,
                 &self.config,
+                start.as_ref(),
                 &mut ChaCha8Rng::seed_from_u64(*seed),
             )),
             BufferRequest::SlBatch {

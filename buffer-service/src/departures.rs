@@ -1,13 +1,13 @@
 //! Where imitation episodes leave their demonstration (`dtsil-buffer follow`): the buffer's
 //! log is replayed through Alg. 2 in the order the buffer took it, and each imitation
 //! episode is followed, step by step and by Eq. 1's rules ([`DemoFollower`]), along the
-//! demonstration it was given: the best trajectory to its target as the buffer held it when
-//! the episode came in (the actor drew it a little earlier; the two differ only where a
-//! better trajectory to that target arrived in between). The last index it reached, u, is
-//! where it left; what the agent did there, against what the demonstration did, is the
-//! question a stalled imitation asks first.
+//! demonstration it was given: the best trajectory to its target, or from its start to its
+//! target, as the buffer held it when the episode came in (the actor drew it a little
+//! earlier; the two differ only where a better trajectory arrived in between). The last
+//! index it reached, u, is where it left; what the agent did there, against what the
+//! demonstration did, is the question a stalled imitation asks first.
 
-use crate::buffer::TrajectoryBuffer;
+use crate::buffer::{StoredPrefix, TrajectoryBuffer};
 use crate::persist::{self, PersistError};
 use experiment::cli::ConfigArgs;
 use experiment::follow::{DemoFollower, FollowRules};
@@ -24,6 +24,9 @@ pub struct Departure {
     pub episode: u64,
     /// Whether the env's segments went to the learner (env < `actors.trained_envs`).
     pub trained: bool,
+    /// Whether the demonstration was the best trajectory from the episode's own start (else
+    /// the target's entry, from whichever start reached it best).
+    pub own_start: bool,
     /// |g|: the demonstration's last index.
     pub demo_last: usize,
     /// u at the episode's end: the last demonstration index it reached (`None`: never on it).
@@ -159,31 +162,39 @@ pub fn follow_kept(
     trained_envs: usize,
 ) -> Option<FollowedEpisode> {
     let departure = follow(buffer, episode, rules, trained_envs)?;
-    let entry = buffer.entry_index(&episode.header.demo_target?)?;
+    let demo = demonstration_of(buffer, episode)?;
     Some(FollowedEpisode {
         departure,
-        demo: buffer.trajectory_embeddings(entry),
-        demo_actions: buffer
-            .trajectory(entry)
-            .1
-            .iter()
-            .map(|s| s.action)
-            .collect(),
+        demo: buffer.prefix_embeddings(&demo),
+        demo_actions: buffer.prefix(&demo).1.iter().map(|s| s.action).collect(),
         episode: episode.clone(),
     })
 }
 
-/// Follows `episode` along the buffer's best trajectory to its demonstration target.
+/// The demonstration an imitation episode was given, as the buffer holds it: the best
+/// trajectory from the episode's start where that ends at the episode's target (Alg. 3
+/// gives it to an agent from there, `sampling::imitation_trajectory`), else the target's
+/// entry; `None` where the buffer has no entry for the target.
+pub fn demonstration_of(buffer: &TrajectoryBuffer, episode: &Episode) -> Option<StoredPrefix> {
+    let target = episode.header.demo_target?;
+    let entry = buffer.entry_index(&target)?;
+    let own = buffer
+        .best_from_start(&episode.start)
+        .filter(|own| buffer.prefix(own).1.last().map(|s| s.embedding) == Some(target));
+    Some(own.unwrap_or_else(|| buffer.entries()[entry].trajectory()))
+}
+
+/// Follows `episode` along its demonstration ([`demonstration_of`]).
 pub fn follow(
     buffer: &TrajectoryBuffer,
     episode: &Episode,
     rules: FollowRules,
     trained_envs: usize,
 ) -> Option<Departure> {
-    let target = episode.header.demo_target?;
-    let entry = buffer.entry_index(&target)?;
-    let demo = buffer.trajectory_embeddings(entry);
-    let (_, demo_steps) = buffer.trajectory(entry);
+    let trajectory = demonstration_of(buffer, episode)?;
+    let own_start = buffer.best_from_start(&episode.start) == Some(trajectory);
+    let demo = buffer.prefix_embeddings(&trajectory);
+    let (_, demo_steps) = buffer.prefix(&trajectory);
     let demo_last = demo.len().saturating_sub(1);
     let mut follower = DemoFollower::new(demo, &episode.start, rules);
     let mut reached_at_step = None;
@@ -224,6 +235,7 @@ pub fn follow(
         env: episode.header.env,
         episode: episode.header.episode,
         trained: (episode.header.env as usize) < trained_envs,
+        own_start,
         demo_last,
         reached,
         reached_at_step,
@@ -285,11 +297,15 @@ pub struct Departures {
     /// start theirs with `dtsil.sl_starts = "chunks"`), and those with one that did not.
     pub chunks_aligned: GroupMeans,
     pub chunk_misaligned: GroupMeans,
+    /// The episodes whose demonstration led from their own start, and the others.
+    pub own_start: GroupMeans,
+    pub entry_start: GroupMeans,
     pub stalls: Vec<Stall>,
 }
 
 /// Groups `departures` by where they left their demonstration (each stall's `demo_*` fields
-/// are those of its first episode: one demonstration, as imitation of the best has).
+/// are those of its first episode: one demonstration where all imitate the same, as they
+/// do from one start).
 pub fn summarize(departures: &[Departure]) -> Departures {
     let mut by_index: BTreeMap<Option<usize>, Vec<&Departure>> = BTreeMap::new();
     for d in departures.iter().filter(|d| !d.completed) {
@@ -331,6 +347,8 @@ pub fn summarize(departures: &[Departure]) -> Departures {
         acting_only: group_means(departures.iter().filter(|d| !d.trained)),
         chunks_aligned: group_means(departures.iter().filter(|d| d.misaligned_chunks == 0)),
         chunk_misaligned: group_means(departures.iter().filter(|d| d.misaligned_chunks > 0)),
+        own_start: group_means(departures.iter().filter(|d| d.own_start)),
+        entry_start: group_means(departures.iter().filter(|d| !d.own_start)),
         stalls,
     }
 }
@@ -394,6 +412,8 @@ pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
             &summary.chunks_aligned,
         ),
         ("a chunk off them", &summary.chunk_misaligned),
+        ("the demonstration from their own start", &summary.own_start),
+        ("from another start", &summary.entry_start),
     ] {
         let _ = writeln!(
             out,
@@ -536,6 +556,36 @@ mod tests {
         let completed = follow(&b, &imitation(1, &[2, 4, 5], 0), RULES, 1).unwrap();
         assert!(completed.completed && !completed.trained);
         assert_eq!((completed.reached, completed.agent_action), (Some(5), None));
+    }
+
+    #[test]
+    fn an_episode_is_followed_along_the_demonstration_from_its_own_start() {
+        let mut b = buffer();
+        // From start 6 one step reaches 5: Alg. 2's trajectory to 5 is that one now.
+        b.update(&episode(6, &[(5, 1.0)]));
+        let from_0 = follow(&b, &imitation(0, &[1, 2], 0), RULES, 1).unwrap();
+        assert_eq!((from_0.demo_last, from_0.reached), (5, Some(2)));
+        let mut from_6 = imitation(0, &[5], 0);
+        from_6.start = emb(&[6]);
+        let d = follow(&b, &from_6, RULES, 1).unwrap();
+        assert_eq!((d.demo_last, d.completed, d.own_start), (1, true, true));
+        assert!(from_0.own_start);
+        // A start whose best trajectory ends elsewhere follows the target's entry.
+        b.update(&episode(8, &[(9, 4.0)]));
+        let mut from_8 = imitation(0, &[5], 0);
+        from_8.start = emb(&[8]);
+        let d = follow(&b, &from_8, RULES, 1).unwrap();
+        assert_eq!((d.demo_last, d.own_start), (1, false));
+        let summary = summarize(&[from_0, d]);
+        assert_eq!(
+            (summary.own_start.episodes, summary.entry_start.episodes),
+            (1, 1)
+        );
+        assert_eq!(summary.entry_start.completed, 1);
+        assert_eq!(
+            demonstration_of(&b, &from_8),
+            Some(b.entries()[b.entry_index(&emb(&[5])).unwrap()].trajectory())
+        );
     }
 
     #[test]

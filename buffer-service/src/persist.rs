@@ -24,7 +24,7 @@ const SNAPSHOT_MAGIC: &[u8; 8] = b"DTSILSNP";
 const LOG_VERSION: u32 = 1;
 /// Version of the snapshot's format (bumped when `BufferState` or `Ledger` change); a
 /// snapshot of another version is set aside and the buffer rebuilt from the log.
-const SNAPSHOT_VERSION: u32 = 2;
+const SNAPSHOT_VERSION: u32 = 3;
 const LOG_HEADER_LEN: u64 = 12;
 /// A record longer than this is damage, not an episode.
 const MAX_RECORD_LEN: u32 = 256 << 20;

@@ -1,9 +1,9 @@
 //! Alg. 3 (SampleDemo), its switch between exploration and imitation (Table 2's threshold or
 //! Appendix I's schedule), and the trajectory windows for Eq. 3's supervised loss.
 
-use crate::buffer::TrajectoryBuffer;
+use crate::buffer::{StoredPrefix, TrajectoryBuffer};
 use experiment::config::{BufferConfig, SwitchRule};
-use protocol::{Demo, DemoMode, SlWindow};
+use protocol::{Demo, DemoMode, Embedding, SlWindow};
 use rand::{Rng, RngExt};
 
 /// The probability that the next demonstration is an imitation one.
@@ -58,19 +58,67 @@ pub fn sample_imitation(
     ranking.iter().nth(rng.random_range(0..k))
 }
 
-/// Alg. 3: SampleDemo. `None` while the buffer is empty (the actor then uses the all-zero
-/// demonstration of §4.1).
+/// Imitation from the agent's own start: an episode that starts at e_0 imitates the best
+/// trajectory of the episodes that started there where it returns at least as much as the
+/// drawn entry's, else the entry's. Alg. 2 keeps one trajectory per embedding, from
+/// whichever start reached it best, so a single best trajectory from a start the warm-up
+/// rarely gives would otherwise be every agent's demonstration, joined from elsewhere or
+/// not at all (docs/results.md, "Imitation from the agent's own start").
+pub fn imitation_trajectory(
+    buffer: &TrajectoryBuffer,
+    entry: usize,
+    start: Option<&Embedding>,
+) -> StoredPrefix {
+    let drawn = buffer.entries()[entry].trajectory();
+    start
+        .and_then(|start| buffer.best_from_start(start))
+        .filter(|own| own.ret >= drawn.ret)
+        .unwrap_or(drawn)
+}
+
+/// A start drawn as the env draws them: e_0 with probability N(e_0) / episodes, among the
+/// starts whose episodes took a step (`None` for the rest).
+fn draw_start(buffer: &TrajectoryBuffer, rng: &mut impl Rng) -> Option<Embedding> {
+    let mut left = rng.random::<f64>() * buffer.episodes_ingested() as f64;
+    for (start, visits) in buffer.starts() {
+        left -= visits as f64;
+        if left < 0.0 {
+            return Some(*start);
+        }
+    }
+    None
+}
+
+/// Alg. 3: SampleDemo for an episode that starts at `start`. `None` while the buffer is
+/// empty (the actor then uses the all-zero demonstration of §4.1).
 pub fn sample_demo(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
+    start: Option<&Embedding>,
     rng: &mut impl Rng,
 ) -> Option<Demo> {
-    let (mode, i) = sample_entry(buffer, config, rng)?;
+    let (mode, trajectory) = sample_trajectory(buffer, config, rng, |_| start.copied())?;
     Some(Demo {
         mode,
-        embeddings: buffer.trajectory_embeddings(i),
-        ret: buffer.entries()[i].ret,
+        embeddings: buffer.prefix_embeddings(&trajectory),
+        ret: trajectory.ret,
     })
+}
+
+/// Alg. 3's draw, and the trajectory it gives an episode from `start` (asked for only in
+/// imitation, where it matters).
+fn sample_trajectory<R: Rng>(
+    buffer: &TrajectoryBuffer,
+    config: &BufferConfig,
+    rng: &mut R,
+    start: impl FnOnce(&mut R) -> Option<Embedding>,
+) -> Option<(DemoMode, StoredPrefix)> {
+    let (mode, i) = sample_entry(buffer, config, rng)?;
+    let trajectory = match mode {
+        DemoMode::Imitate => imitation_trajectory(buffer, i, start(rng).as_ref()),
+        _ => buffer.entries()[i].trajectory(),
+    };
+    Some((mode, trajectory))
 }
 
 fn sample_entry(
@@ -109,9 +157,11 @@ pub struct WindowShape {
 pub const MAX_SL_FRAME_BYTES: usize = 64 << 20;
 
 /// Windows of stored trajectories for the supervised objective (Eq. 3): the trajectories are
-/// drawn as Alg. 3 draws demonstrations, each window starts at a uniformly drawn multiple of
-/// `align` within its trajectory and holds up to `window` actions, its embeddings running on
-/// `lookahead` further states (the demonstration chunk ahead) where the trajectory has them.
+/// drawn as Alg. 3 draws demonstrations (in imitation, for a start drawn as the env draws
+/// them, so that SL teaches the demonstrations agents get), each window starts at a
+/// uniformly drawn multiple of `align` within its trajectory and holds up to `window`
+/// actions, its embeddings running on `lookahead` further states (the demonstration chunk
+/// ahead) where the trajectory has them.
 pub fn sl_batch(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
@@ -128,10 +178,12 @@ pub fn sl_batch(
     let mut out = Vec::with_capacity(batch);
     let mut frame_bytes = 0usize;
     for _ in 0..batch {
-        let Some((_, i)) = sample_entry(buffer, config, rng) else {
+        let Some((_, trajectory)) =
+            sample_trajectory(buffer, config, rng, |rng| draw_start(buffer, rng))
+        else {
             break;
         };
-        let (start, steps) = buffer.trajectory(i);
+        let (start, steps) = buffer.prefix(&trajectory);
         let len = steps.len();
         let s = align * rng.random_range(0..=(len - 1) / align);
         let w = window.min(len - s);
@@ -151,7 +203,7 @@ pub fn sl_batch(
             // Checked when the episode was taken, so they unpack; past the answer's
             // bound the windows go without (the learner leaves them out).
             frames: buffer
-                .trajectory_frames(i)
+                .prefix_frames(&trajectory)
                 .filter(|_| frame_bytes < MAX_SL_FRAME_BYTES)
                 .and_then(|f| f.window(s..s + w).ok())
                 .inspect(|f| frame_bytes += f.bytes.len())
@@ -205,7 +257,7 @@ mod tests {
         let mut counts = [0u64; 5];
         let config = explore_only();
         for _ in 0..100_000 {
-            let demo = sample_demo(&b, &config, &mut rng).unwrap();
+            let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
             assert_eq!(demo.mode, DemoMode::Explore);
             counts[(demo.target().values()[0] - 1) as usize] += 1;
         }
@@ -236,7 +288,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut seen: HashMap<i32, u64> = HashMap::new();
         for _ in 0..3000 {
-            let demo = sample_demo(&b, &config, &mut rng).unwrap();
+            let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
             assert_eq!(demo.mode, DemoMode::Imitate);
             *seen.entry(demo.target().values()[0]).or_default() += 1;
         }
@@ -258,7 +310,7 @@ mod tests {
         let draws = |config: &BufferConfig, rng: &mut ChaCha8Rng| {
             let mut seen: HashMap<i32, u64> = HashMap::new();
             for _ in 0..300 {
-                let demo = sample_demo(&b, config, rng).unwrap();
+                let demo = sample_demo(&b, config, None, rng).unwrap();
                 assert_eq!(demo.mode, DemoMode::Imitate);
                 *seen.entry(demo.target().values()[0]).or_default() += 1;
             }
@@ -290,10 +342,82 @@ mod tests {
             ..BufferConfig::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let demo = sample_demo(&b, &config, &mut rng).unwrap();
+        let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
         assert_eq!(demo.mode, DemoMode::Imitate);
         assert_eq!(demo.embeddings, vec![emb(&[0]), emb(&[1]), emb(&[2])]);
         assert_eq!(demo.ret, 6.0);
+    }
+
+    /// A start the warm-up seldom gives (7) reaches 5 in one step; from the usual start (0)
+    /// it takes three; from start 4 the best return is 1.
+    fn buffer_with_two_ways_to_five() -> TrajectoryBuffer {
+        let mut b = TrajectoryBuffer::new();
+        for _ in 0..3 {
+            b.update(&episode(0, &[(1, 0.0), (2, 0.0), (9, 5.0)]));
+        }
+        b.update(&episode(7, &[(9, 5.0)]));
+        b.update(&episode(4, &[(1, 1.0)]));
+        b
+    }
+
+    fn satisfied_at(ret: f64) -> BufferConfig {
+        BufferConfig {
+            satisfactory_return: ret,
+            ..BufferConfig::default()
+        }
+    }
+
+    #[test]
+    fn an_imitation_episode_follows_the_best_trajectory_from_its_own_start() {
+        let b = buffer_with_two_ways_to_five();
+        // Alg. 2 keeps the one-step trajectory from 7 for e = 9.
+        let nine = b.entry_index(&emb(&[9])).unwrap();
+        assert_eq!(b.trajectory_embeddings(nine), vec![emb(&[7]), emb(&[9])]);
+        let config = satisfied_at(5.0);
+        let demo_from = |start: Option<i32>| {
+            let start = start.map(|x| emb(&[x]));
+            let mut rng = ChaCha8Rng::seed_from_u64(4);
+            let demo = sample_demo(&b, &config, start.as_ref(), &mut rng).unwrap();
+            assert_eq!((demo.mode, demo.ret), (DemoMode::Imitate, 5.0));
+            demo.embeddings
+                .iter()
+                .map(|e| e.values()[0])
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(demo_from(Some(0)), vec![0, 1, 2, 9]);
+        assert_eq!(demo_from(Some(7)), vec![7, 9]);
+        // A start whose best returns less, one never seen, or none: the entry's.
+        assert_eq!(demo_from(Some(4)), vec![7, 9]);
+        assert_eq!(demo_from(Some(3)), vec![7, 9]);
+        assert_eq!(demo_from(None), vec![7, 9]);
+        // Exploration draws by 1/sqrt(n) alone, whatever the start.
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let explore = sample_demo(&b, &explore_only(), Some(&emb(&[0])), &mut rng).unwrap();
+        let entry = b.entry_index(&explore.target()).unwrap();
+        assert_eq!(explore.embeddings, b.trajectory_embeddings(entry));
+    }
+
+    #[test]
+    fn imitation_sl_windows_come_from_the_starts_as_often_as_episodes_do() {
+        let b = buffer_with_two_ways_to_five();
+        let shape = WindowShape {
+            window: 8,
+            lookahead: 0,
+            align: 1,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut from: HashMap<i32, u64> = HashMap::new();
+        for w in sl_batch(&b, &satisfied_at(5.0), 5_000, shape, &mut rng) {
+            assert_eq!(w.embeddings.last().unwrap(), &emb(&[9]));
+            let start = if w.trajectory_len == 3 { 0 } else { 7 };
+            *from.entry(start).or_default() += 1;
+        }
+        // Starts 0, 7, 4 in 3, 1 and 1 of 5 episodes; start 4's best returns 1, so its
+        // windows are the entry's (from 7): 3/5 from 0, 2/5 from 7.
+        let stat = chi_square(&[from[&0], from[&7]], &[0.6, 0.4]);
+        assert!(stat < 10.83, "chi-square {stat}, {from:?}");
+        let stat_entry_only = chi_square(&[from[&0], from[&7]], &[0.01, 0.99]);
+        assert!(stat_entry_only > 10.83, "{from:?}");
     }
 
     #[test]
@@ -394,7 +518,11 @@ mod tests {
         let draw = |seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             (0..20)
-                .map(|_| sample_demo(&b, &explore_only(), &mut rng).unwrap().target())
+                .map(|_| {
+                    sample_demo(&b, &explore_only(), None, &mut rng)
+                        .unwrap()
+                        .target()
+                })
                 .collect::<Vec<_>>()
         };
         assert_eq!(draw(9), draw(9));

@@ -8,8 +8,11 @@ use std::collections::BTreeMap;
 /// A request to the buffer service. None of them changes the buffer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum BufferRequest {
-    /// Alg. 3: a demonstration for a new episode; `seed` makes the draw reproducible.
-    Demo { seed: u64 },
+    /// Alg. 3: a demonstration for a new episode that starts at `start` (e_0, after the
+    /// env's warm-up; `None` where no episode is meant); `seed` makes the draw reproducible.
+    /// An imitation demonstration leads from `start` where the buffer holds a trajectory
+    /// from it that returns as much.
+    Demo { seed: u64, start: Option<Embedding> },
     /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, starting at a
     /// multiple of `align` (where the actor's demonstration chunks start when it follows
     /// perfectly), each with `lookahead` embeddings past its last action.

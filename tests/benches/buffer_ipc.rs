@@ -194,7 +194,10 @@ fn demo_round_trips(client: &mut BufferClient, n: u64) -> Vec<f64> {
         .map(|seed| {
             let t = Instant::now();
             let r = client
-                .request(&BufferRequest::Demo { seed }, Duration::from_secs(5))
+                .request(
+                    &BufferRequest::Demo { seed, start: None },
+                    Duration::from_secs(5),
+                )
                 .unwrap();
             assert!(matches!(r, BufferResponse::Demo(Some(_))));
             t.elapsed().as_secs_f64() * 1e6

@@ -3,7 +3,9 @@
 
 use integration_tests::*;
 use ipc::Endpoint;
-use protocol::{Action, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, Step, codec};
+use protocol::{
+    Action, BufferRequest, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, Step, codec,
+};
 use serde_json::Value;
 use std::fs;
 use std::os::unix::fs::PermissionsExt;
@@ -276,6 +278,93 @@ fn garbage_on_the_services_is_counted_and_the_service_keeps_serving() {
     assert_eq!(stats["rejected"]["duplicate"], 1);
     assert_eq!(stats["best"]["return"], 2.0);
     assert!(service.is_running());
+    assert!(service.interrupt().success());
+    drop((client, sender));
+    drop(endpoint);
+    clean_up_and_check(&run);
+}
+
+/// Alg. 3's imitation demonstration for an episode's start, asked over the service.
+fn demo_from(client: &mut ipc::BufferClient, start: Option<[i32; 2]>) -> Vec<Vec<i32>> {
+    let request = BufferRequest::Demo {
+        seed: 1,
+        start: start.map(|v| Embedding::new(&v).unwrap()),
+    };
+    match client.request(&request, Duration::from_secs(10)).unwrap() {
+        BufferResponse::Demo(Some(demo)) => {
+            assert_eq!(demo.mode, protocol::DemoMode::Imitate);
+            demo.embeddings
+                .iter()
+                .map(|e| e.values().to_vec())
+                .collect()
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn an_imitation_demonstration_leads_from_the_episodes_own_start_and_survives_a_kill_9() {
+    let run = unique_run("ownstart");
+    let dir = scratch_dir(&run);
+    let data = dir.join("data");
+    let set = ["--set", "buffer.satisfactory_return=3"];
+    let mut service = start_buffer(&run, &data, &set, &dir.join("serve.log"));
+    let run_id: RunId = run.parse().unwrap();
+    let endpoint = Endpoint::join(&run_id, "own-start-test").unwrap();
+    let mut sender = endpoint.episode_sender().unwrap();
+    let timeout = Duration::from_secs(10);
+    // From (0, 0) three steps reach (9, 9) with 3; from (7, 7), a start the warm-up seldom
+    // gives, one step does, so Alg. 2 keeps that one for (9, 9).
+    let mut usual = episode(&[[0, 0], [0, 1], [1, 1], [9, 9]], 1.0);
+    let mut rare = episode(&[[7, 7], [9, 9]], 3.0);
+    rare.header.episode = 1;
+    sender.send(&usual, timeout).unwrap();
+    sender.send(&rare, timeout).unwrap();
+    sender.flush(timeout).unwrap();
+    let mut client = endpoint.buffer_client(true).unwrap();
+    let from_usual = vec![vec![0, 0], vec![0, 1], vec![1, 1], vec![9, 9]];
+    let from_rare = vec![vec![7, 7], vec![9, 9]];
+    let answers = |client: &mut ipc::BufferClient| {
+        [
+            demo_from(client, Some([0, 0])),
+            demo_from(client, Some([7, 7])),
+            demo_from(client, Some([3, 3])),
+            demo_from(client, None),
+        ]
+    };
+    let expected = [
+        from_usual.clone(),
+        from_rare.clone(),
+        from_rare.clone(),
+        from_rare.clone(),
+    ];
+    assert_eq!(answers(&mut client), expected);
+
+    // Killed and started again, the service restores the starts' trajectories from its
+    // log, and again after a snapshot of them.
+    let started = std::time::Instant::now();
+    while probe(&run, &["stats"])["durable_episodes"] != 2 {
+        assert!(
+            started.elapsed() < WAIT,
+            "the two episodes never became durable"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    service.kill_hard();
+    drop((client, sender));
+    let mut service = start_buffer(&run, &data, &set, &dir.join("serve-2.log"));
+    let mut client = endpoint.buffer_client(true).unwrap();
+    assert_eq!(answers(&mut client), expected);
+    let mut sender = endpoint.episode_sender().unwrap();
+    usual.header.episode = 2;
+    sender.send(&usual, timeout).unwrap();
+    sender.flush(timeout).unwrap();
+    assert!(service.interrupt().success());
+    drop(client);
+    let mut service = start_buffer(&run, &data, &set, &dir.join("serve-3.log"));
+    let mut client = endpoint.buffer_client(true).unwrap();
+    assert_eq!(answers(&mut client), expected);
+    assert_eq!(probe(&run, &["stats"])["episodes"], 3);
     assert!(service.interrupt().success());
     drop((client, sender));
     drop(endpoint);

@@ -1,7 +1,7 @@
 //! The learner on a device, as processes: a device that is not there stops `dtsil-run` before
-//! anything starts, and Key-Door-Treasure learns to its target with the learner on wgpu
-//! (deploy/test.sh builds the binaries with feature `wgpu` and runs it on Mesa's lavapipe
-//! where the machine has no GPU).
+//! anything starts, and Key-Door-Treasure learns with the learner on wgpu, to an average
+//! return five times the untrained policy's (deploy/test.sh builds the binaries with feature
+//! `wgpu` and runs it on Mesa's lavapipe where the machine has no GPU).
 
 use integration_tests::*;
 
@@ -28,15 +28,22 @@ fn a_learner_device_that_is_not_there_is_one_line_and_nothing_starts() {
     assert!(leftover_ipc_files(&run).is_empty(), "a member started");
 }
 
-/// Env steps within which the run must reach its target: on the CPU this run (seed 0) took
-/// 39,472 (40 updates), on lavapipe 66,117 (65 updates, 537 s); the bound leaves three times
-/// the slower.
-const WGPU_RUN_BOUND: u64 = 200_000;
+/// The average return of the last 40 episodes the run must reach: the untrained policy
+/// earns about 0.4 from the start, the route 8. On lavapipe, where an update takes about
+/// 14 s, the shipped target (7.5) took 66,117 env steps (65 updates, 537 s); 2 came at
+/// 15,685 (15 updates, 273 s) with SL's accuracy at 0.95, so the test shows the device's
+/// training at work in half the time. That a step on the device is the CPU's step is
+/// policy's device_tests' part.
+const WGPU_RUN_TARGET: &str = "run.stop_avg_return=2";
+
+/// Env steps within which the run must reach [`WGPU_RUN_TARGET`]: the bound leaves about
+/// four times the 15,685 it took, and fails the test well before CI's limit.
+const WGPU_RUN_BOUND: u64 = 60_000;
 
 /// Key-Door-Treasure with the learner on wgpu, one gradient shard (a device takes the whole
 /// minibatch at once), from the best route as a demonstration and without the warm-up's
 /// random starts, so that the run is short: the policy the device trains must learn to
-/// follow the route until the last 40 episodes average the target.
+/// follow the route until the last 40 episodes average five times what it earned untrained.
 #[test]
 #[cfg_attr(
     not(feature = "wgpu"),
@@ -58,6 +65,8 @@ fn key_door_treasure_learns_to_its_target_with_the_learner_on_wgpu() {
             "ppo.gradient_shards=1",
             "--set",
             "env.warmup=0",
+            "--set",
+            WGPU_RUN_TARGET,
             "--demos",
             demos.to_str().unwrap(),
             "--steps",

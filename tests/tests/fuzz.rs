@@ -297,7 +297,14 @@ fn ipc_episodes() {
 #[test]
 fn ipc_buffer_requests_and_answers() {
     let requests = [
-        BufferRequest::Demo { seed: 3 },
+        BufferRequest::Demo {
+            seed: 3,
+            start: None,
+        },
+        BufferRequest::Demo {
+            seed: 4,
+            start: Some(Embedding::new(&[1, 2, 3]).unwrap()),
+        },
         BufferRequest::SlBatch {
             seed: 1,
             batch: 64,
@@ -593,7 +600,8 @@ fn buffer_log_records_and_snapshots() {
         let buffer = TrajectoryBuffer::from_state(snapshot.state);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let _ = (buffer.best(), buffer.recent_means(), buffer.total_visits());
-        let _ = sampling::sample_demo(&buffer, &config, &mut rng);
+        let start = buffer.state().from_start.keys().next().copied();
+        let _ = sampling::sample_demo(&buffer, &config, start.as_ref(), &mut rng);
         let shape = sampling::WindowShape {
             window: 4,
             lookahead: 2,

@@ -10,7 +10,7 @@
 use super::error::ActorError;
 use super::outbox::Outbox;
 use ipc::{BufferClient, Endpoint, EpisodeSender, IpcError};
-use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Episode, codec};
+use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Embedding, Episode, codec};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -184,15 +184,17 @@ impl<'a> BufferLink<'a> {
         Ok(())
     }
 
-    /// Alg. 3 through the buffer service: a demonstration drawn with `seed`.
-    pub fn demo(&mut self, seed: u64) -> Result<DemoReply, ActorError> {
+    /// Alg. 3 through the buffer service: a demonstration drawn with `seed` for an episode
+    /// that starts at `start`.
+    pub fn demo(&mut self, seed: u64, start: Embedding) -> Result<DemoReply, ActorError> {
         if self.away_since.is_some() {
             return Ok(DemoReply::Away);
         }
-        match self
-            .client
-            .request(&BufferRequest::Demo { seed }, self.timeout())
-        {
+        let request = BufferRequest::Demo {
+            seed,
+            start: Some(start),
+        };
+        match self.client.request(&request, self.timeout()) {
             Ok(BufferResponse::Demo(Some(demo))) => Ok(DemoReply::Drawn(demo)),
             Ok(BufferResponse::Demo(None)) => Ok(DemoReply::Empty),
             Ok(other) => Err(IpcError::UnexpectedAnswer {

@@ -96,17 +96,22 @@ impl Slot {
         self.reset_next = true;
     }
 
-    /// Starts a new episode: seeded reset (with the domain's warm-up) and a new
-    /// demonstration to follow; `Err` where the env failed to reset (a Python env raised).
+    /// The seeded reset (with the domain's warm-up) of a new episode: its start e_0; `Err`
+    /// where the env failed to reset (a Python env raised).
+    pub fn reset(&mut self, reset_seed: u64) -> Result<Embedding, envs::StepError> {
+        self.env.try_reset(reset_seed)
+    }
+
+    /// Starts the episode that [`Slot::reset`] put at `start`, with a new demonstration to
+    /// follow.
     pub fn begin_episode(
         &mut self,
-        reset_seed: u64,
+        start: Embedding,
         demo: Option<(DemoMode, Vec<Embedding>)>,
         rules: FollowRules,
         header: EpisodeHeader,
         feature_dim: usize,
-    ) -> Result<(), envs::StepError> {
-        let start = self.env.try_reset(reset_seed)?;
+    ) {
         let (demo_mode, demo) = demo.unwrap_or((DemoMode::None, Vec::new()));
         self.follower = DemoFollower::new(demo, &start, rules);
         self.demo_mode = demo_mode;
@@ -123,7 +128,6 @@ impl Slot {
             steps: Vec::with_capacity(self.env.time_limit()),
         };
         self.load_chunk(feature_dim);
-        Ok(())
     }
 
     /// Records one env step in the episode.
@@ -217,8 +221,14 @@ mod tests {
     fn begin(slot: &mut Slot, rules: FollowRules, demo: Vec<Embedding>) {
         let features = slot.env.feature_dim();
         let header = EpisodeHeader::default();
-        slot.begin_episode(0, Some((DemoMode::Explore, demo)), rules, header, features)
-            .unwrap();
+        let start = slot.reset(0).unwrap();
+        slot.begin_episode(
+            start,
+            Some((DemoMode::Explore, demo)),
+            rules,
+            header,
+            features,
+        );
     }
 
     #[test]

@@ -227,21 +227,27 @@ impl<'a> Actor<'a> {
         Ok(Some(actor))
     }
 
-    /// Alg. 3 through the buffer service for env `i`'s next episode, drawn with a seed from
-    /// the slot's own RNG so the draw is reproducible (while the buffer is away, the slot's
-    /// last demonstration again; the baselines follow none), then the seeded reset.
+    /// Env `i`'s next episode: the seeded reset, then Alg. 3 through the buffer service for
+    /// the start it gave, drawn with a seed from the slot's own RNG so the draw is
+    /// reproducible (while the buffer is away, the slot's last demonstration again; the
+    /// baselines follow none). The draw's seed is taken from the RNG before the reset's.
     fn begin_episode(&mut self, i: usize) -> Result<(), ActorError> {
         let slot = &mut self.slots[i];
-        let demo = if self.imitates {
-            let seed: u64 = slot.rng.random();
-            match self.buffer.demo(seed)? {
-                DemoReply::Drawn(d) => slot.last_demo = Some((d.mode, d.embeddings)),
-                DemoReply::Empty => slot.last_demo = None,
-                DemoReply::Away => {}
+        let demo_seed: Option<u64> = self.imitates.then(|| slot.rng.random());
+        let reset_seed = slot.rng.random();
+        let start = slot
+            .reset(reset_seed)
+            .map_err(|source| ActorError::Step { env: i, source })?;
+        let demo = match demo_seed {
+            Some(seed) => {
+                match self.buffer.demo(seed, start)? {
+                    DemoReply::Drawn(d) => slot.last_demo = Some((d.mode, d.embeddings)),
+                    DemoReply::Empty => slot.last_demo = None,
+                    DemoReply::Away => {}
+                }
+                slot.last_demo.clone()
             }
-            slot.last_demo.clone()
-        } else {
-            None
+            None => None,
         };
         let header = EpisodeHeader {
             actor: self.id,
@@ -249,9 +255,8 @@ impl<'a> Actor<'a> {
             episode: slot.episodes_done,
             ..EpisodeHeader::default()
         };
-        let reset_seed = slot.rng.random();
-        slot.begin_episode(reset_seed, demo, self.rules, header, self.feature_dim)
-            .map_err(|source| ActorError::Step { env: i, source })
+        slot.begin_episode(start, demo, self.rules, header, self.feature_dim);
+        Ok(())
     }
 
     /// One step of every env: one batched forward pass, an action per env (the policy's, or

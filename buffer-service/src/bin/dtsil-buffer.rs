@@ -86,9 +86,9 @@ enum Command {
         limit: Option<usize>,
     },
     /// Where the last imitation episodes of a run left their demonstration: each followed
-    /// by Eq. 1 along the best trajectory to its target (the log replayed through Alg. 2),
-    /// grouped by the last demonstration index it reached, with what the demonstration and
-    /// the agent did there.
+    /// by Eq. 1 along the demonstration it was given, its start's best trajectory or the
+    /// best to its target (the log replayed through Alg. 2), grouped by the last
+    /// demonstration index it reached, with what the demonstration and the agent did there.
     Follow(departures::FollowArgs),
     /// Remove what a stopped run left in shared memory (after a crash, or at the end).
     Cleanup {

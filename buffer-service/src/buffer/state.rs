@@ -4,7 +4,7 @@
 use crate::rank::RankKey;
 use protocol::{Embedding, EntryInfo, Step};
 use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 
 /// Episodes the running averages of the statistics are taken over (as in Fig. 4).
 pub const RECENT_EPISODES: usize = 40;
@@ -28,6 +28,15 @@ impl Entry {
         RankKey::new(self.ret, self.length, self.embedding)
     }
 
+    /// τ as a prefix of its stored episode.
+    pub fn trajectory(&self) -> StoredPrefix {
+        StoredPrefix {
+            episode: self.episode,
+            length: self.length,
+            ret: self.ret,
+        }
+    }
+
     pub fn info(&self) -> EntryInfo {
         EntryInfo {
             embedding: self.embedding,
@@ -38,12 +47,30 @@ impl Entry {
     }
 }
 
+/// A trajectory held as the first `length` steps of stored episode `episode`, with their
+/// return.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StoredPrefix {
+    pub episode: EpisodeKey,
+    pub length: u32,
+    #[serde(rename = "return")]
+    pub ret: f64,
+}
+
+impl StoredPrefix {
+    /// Alg. 2's order: a higher return, or the same in fewer steps.
+    pub fn is_better_than(&self, other: &StoredPrefix) -> bool {
+        self.ret > other.ret || (self.ret == other.ret && self.length < other.length)
+    }
+}
+
 /// A stored episode, cut after the last step any entry's trajectory uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StoredEpisode {
     pub start: Embedding,
     pub steps: Vec<Step>,
-    /// Entries whose trajectory is a prefix of this episode.
+    /// Entries (and starts, [`BufferState::from_start`]) whose trajectory is a prefix of
+    /// this episode.
     pub refs: u32,
     /// A pixel env's o_t before each kept step, for SL windows; held in memory only (not
     /// in snapshots), so an episode restored from disk has none.
@@ -67,6 +94,10 @@ pub struct BufferState {
     pub episodes: HashMap<EpisodeKey, StoredEpisode>,
     /// Visits of start embeddings e_0, which Alg. 2 does not store but N(e) counts.
     pub start_visits: HashMap<Embedding, u64>,
+    /// Per start e_0, the best trajectory (return, then length) of all the episodes that
+    /// started there, to wherever it ends: what an agent that starts there imitates
+    /// (`sampling::imitation_trajectory`).
+    pub from_start: BTreeMap<Embedding, StoredPrefix>,
     pub episodes_ingested: u64,
     pub steps_ingested: u64,
     /// (return, imitation success) of the most recent episodes.
@@ -90,6 +121,8 @@ pub enum StateError {
     BadReturnOrVisits(usize),
     #[error("entry {0}: visit counts overflow")]
     VisitOverflow(usize),
+    #[error("the best trajectory from start {0:?}: not a prefix of a stored episode from there")]
+    BadStartTrajectory(Embedding),
     #[error("episode {key}: reference count {refs} is wrong")]
     WrongRefCount { key: EpisodeKey, refs: u32 },
     #[error("episode {0}: not one this buffer could hold")]
@@ -128,6 +161,18 @@ impl BufferState {
                 .ok_or(StateError::VisitOverflow(i))?;
             *refs.entry(e.episode).or_default() += 1;
         }
+        for (start, prefix) in &self.from_start {
+            let fits = self.episodes.get(&prefix.episode).is_some_and(|episode| {
+                episode.start == *start
+                    && prefix.length >= 1
+                    && prefix.length as usize <= episode.steps.len()
+                    && prefix.ret.is_finite()
+            });
+            if !fits {
+                return Err(StateError::BadStartTrajectory(*start));
+            }
+            *refs.entry(prefix.episode).or_default() += 1;
+        }
         for (&key, episode) in &self.episodes {
             if refs.get(&key).copied().unwrap_or(0) != episode.refs {
                 return Err(StateError::WrongRefCount {
@@ -153,7 +198,7 @@ impl BufferState {
 mod tests {
     use super::*;
     use crate::buffer::TrajectoryBuffer;
-    use crate::buffer::tests::episode;
+    use crate::buffer::tests::{emb, episode};
 
     #[test]
     fn a_state_that_does_not_add_up_fails_its_check() {
@@ -194,6 +239,18 @@ mod tests {
             broken(&|s| s.episodes.values_mut().for_each(|e| e.refs += 1)),
             StateError::WrongRefCount { .. }
         ));
+        let start = emb(&[0]);
+        assert_eq!(
+            broken(&|s| s.from_start.get_mut(&start).unwrap().length = 9),
+            StateError::BadStartTrajectory(start)
+        );
+        assert_eq!(
+            broken(&|s| {
+                let prefix = s.from_start.remove(&start).unwrap();
+                s.from_start.insert(emb(&[5]), prefix);
+            }),
+            StateError::BadStartTrajectory(emb(&[5]))
+        );
         assert_eq!(
             broken(&|s| s.embedding_dim = Some(2)),
             StateError::WrongDimension(0)
