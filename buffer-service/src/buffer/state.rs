@@ -121,7 +121,7 @@ pub enum StateError {
     BadReturnOrVisits(usize),
     #[error("entry {0}: visit counts overflow")]
     VisitOverflow(usize),
-    #[error("the best trajectory from start {0:?}: not a prefix of a stored episode from there")]
+    #[error("the best trajectory from start {0}: not a prefix of a stored episode from there")]
     BadStartTrajectory(Embedding),
     #[error("episode {key}: reference count {refs} is wrong")]
     WrongRefCount { key: EpisodeKey, refs: u32 },
