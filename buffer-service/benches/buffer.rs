@@ -84,10 +84,10 @@ fn sample_demo(c: &mut Criterion) {
     let start = buffer.state().from_start.keys().next().copied();
     let mut group = c.benchmark_group("alg3_sample_demo");
     group.bench_function("explore", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &explore, start.as_ref(), &mut rng))
+        b.iter(|| sampling::sample_demo(&buffer, &explore, start.as_ref(), false, &mut rng))
     });
     group.bench_function("imitate_top_1pct", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &imitate, start.as_ref(), &mut rng))
+        b.iter(|| sampling::sample_demo(&buffer, &imitate, start.as_ref(), false, &mut rng))
     });
     group.finish();
 }

@@ -5,7 +5,7 @@ use crate::buffer::TrajectoryBuffer;
 use crate::hosts::HostTally;
 use crate::ledger::Ledger;
 use crate::rooms::RoomTally;
-use crate::sampling;
+use crate::sampling::{self, DemoDraw};
 use experiment::config::BufferConfig;
 use protocol::{
     BufferRequest, BufferResponse, DemoMode, Episode, EpisodeFrames, PackedFrames, Rejection,
@@ -211,12 +211,21 @@ impl BufferCore {
     pub fn answer(&self, request: &BufferRequest) -> BufferResponse {
         let b = &self.buffer;
         match request {
-            BufferRequest::Demo { seed, start } => BufferResponse::Demo(sampling::sample_demo(
+            BufferRequest::Demo {
+                seed,
+                start,
+                exploration_only,
+            } => match sampling::sample_demo(
                 b,
                 &self.config,
                 start.as_ref(),
+                *exploration_only,
                 &mut ChaCha8Rng::seed_from_u64(*seed),
-            )),
+            ) {
+                DemoDraw::Drawn(demo) => BufferResponse::Demo(Some(demo)),
+                DemoDraw::Empty => BufferResponse::Demo(None),
+                DemoDraw::SitOut => BufferResponse::SitOut,
+            },
             BufferRequest::SlBatch {
                 seed,
                 batch,

@@ -89,20 +89,52 @@ fn draw_start(buffer: &TrajectoryBuffer, rng: &mut impl Rng) -> Option<Embedding
     None
 }
 
-/// Alg. 3: SampleDemo for an episode that starts at `start`. `None` while the buffer is
-/// empty (the actor then uses the all-zero demonstration of §4.1).
+/// Alg. 3's answer to one episode's request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DemoDraw {
+    /// The buffer is empty: the episode follows the all-zero demonstration of §4.1.
+    Empty,
+    Drawn(Demo),
+    /// Imitation was drawn for an env that acts for exploration alone: it sits the episode
+    /// out, since the learner would not train on it and the best trajectory is what every
+    /// trained env already imitates.
+    SitOut,
+}
+
+impl DemoDraw {
+    /// The demonstration, where one was drawn.
+    pub fn drawn(self) -> Option<Demo> {
+        match self {
+            DemoDraw::Drawn(demo) => Some(demo),
+            DemoDraw::Empty | DemoDraw::SitOut => None,
+        }
+    }
+}
+
+/// Alg. 3: SampleDemo for an episode that starts at `start`. An `exploration_only` env (one
+/// whose steps the learner does not train on) sits out an imitation draw.
 pub fn sample_demo(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
     start: Option<&Embedding>,
+    exploration_only: bool,
     rng: &mut impl Rng,
-) -> Option<Demo> {
-    let (mode, trajectory) = sample_trajectory(buffer, config, rng, |_| start.copied())?;
-    Some(Demo {
-        mode,
-        embeddings: buffer.prefix_embeddings(&trajectory),
-        ret: trajectory.ret,
-    })
+) -> DemoDraw {
+    if buffer.is_empty() {
+        return DemoDraw::Empty;
+    }
+    let mode = draw_mode(buffer, config, rng);
+    if exploration_only && mode == DemoMode::Imitate {
+        return DemoDraw::SitOut;
+    }
+    match trajectory_for(mode, buffer, config, rng, |_| start.copied()) {
+        Some(trajectory) => DemoDraw::Drawn(Demo {
+            mode,
+            embeddings: buffer.prefix_embeddings(&trajectory),
+            ret: trajectory.ret,
+        }),
+        None => DemoDraw::Empty,
+    }
 }
 
 /// Alg. 3's draw, and the trajectory it gives an episode from `start` (asked for only in
@@ -113,32 +145,30 @@ fn sample_trajectory<R: Rng>(
     rng: &mut R,
     start: impl FnOnce(&mut R) -> Option<Embedding>,
 ) -> Option<(DemoMode, StoredPrefix)> {
-    let (mode, i) = sample_entry(buffer, config, rng)?;
-    let trajectory = match mode {
-        DemoMode::Imitate => imitation_trajectory(buffer, i, start(rng).as_ref()),
-        _ => buffer.entries()[i].trajectory(),
-    };
-    Some((mode, trajectory))
-}
-
-fn sample_entry(
-    buffer: &TrajectoryBuffer,
-    config: &BufferConfig,
-    rng: &mut impl Rng,
-) -> Option<(DemoMode, usize)> {
     if buffer.is_empty() {
         return None;
     }
     let mode = draw_mode(buffer, config, rng);
-    let i = match mode {
+    trajectory_for(mode, buffer, config, rng, start).map(|trajectory| (mode, trajectory))
+}
+
+/// The entry Alg. 3 draws in `mode`, and the trajectory it gives an episode from `start`.
+fn trajectory_for<R: Rng>(
+    mode: DemoMode,
+    buffer: &TrajectoryBuffer,
+    config: &BufferConfig,
+    rng: &mut R,
+    start: impl FnOnce(&mut R) -> Option<Embedding>,
+) -> Option<StoredPrefix> {
+    Some(match mode {
         DemoMode::Imitate => {
             let floor =
                 (config.switch == SwitchRule::Threshold).then_some(config.satisfactory_return);
-            sample_imitation(buffer, config.top_fraction, floor, rng)
+            let i = sample_imitation(buffer, config.top_fraction, floor, rng)?;
+            imitation_trajectory(buffer, i, start(rng).as_ref())
         }
-        _ => sample_exploration(buffer, rng),
-    }?;
-    Some((mode, i))
+        _ => buffer.entries()[sample_exploration(buffer, rng)?].trajectory(),
+    })
 }
 
 /// The shape of the windows of an SL batch.
@@ -257,7 +287,9 @@ mod tests {
         let mut counts = [0u64; 5];
         let config = explore_only();
         for _ in 0..100_000 {
-            let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
+            let demo = sample_demo(&b, &config, None, false, &mut rng)
+                .drawn()
+                .unwrap();
             assert_eq!(demo.mode, DemoMode::Explore);
             counts[(demo.target().values()[0] - 1) as usize] += 1;
         }
@@ -288,7 +320,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut seen: HashMap<i32, u64> = HashMap::new();
         for _ in 0..3000 {
-            let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
+            let demo = sample_demo(&b, &config, None, false, &mut rng)
+                .drawn()
+                .unwrap();
             assert_eq!(demo.mode, DemoMode::Imitate);
             *seen.entry(demo.target().values()[0]).or_default() += 1;
         }
@@ -310,7 +344,7 @@ mod tests {
         let draws = |config: &BufferConfig, rng: &mut ChaCha8Rng| {
             let mut seen: HashMap<i32, u64> = HashMap::new();
             for _ in 0..300 {
-                let demo = sample_demo(&b, config, None, rng).unwrap();
+                let demo = sample_demo(&b, config, None, false, rng).drawn().unwrap();
                 assert_eq!(demo.mode, DemoMode::Imitate);
                 *seen.entry(demo.target().values()[0]).or_default() += 1;
             }
@@ -342,7 +376,9 @@ mod tests {
             ..BufferConfig::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let demo = sample_demo(&b, &config, None, &mut rng).unwrap();
+        let demo = sample_demo(&b, &config, None, false, &mut rng)
+            .drawn()
+            .unwrap();
         assert_eq!(demo.mode, DemoMode::Imitate);
         assert_eq!(demo.embeddings, vec![emb(&[0]), emb(&[1]), emb(&[2])]);
         assert_eq!(demo.ret, 6.0);
@@ -377,7 +413,9 @@ mod tests {
         let demo_from = |start: Option<i32>| {
             let start = start.map(|x| emb(&[x]));
             let mut rng = ChaCha8Rng::seed_from_u64(4);
-            let demo = sample_demo(&b, &config, start.as_ref(), &mut rng).unwrap();
+            let demo = sample_demo(&b, &config, start.as_ref(), false, &mut rng)
+                .drawn()
+                .unwrap();
             assert_eq!((demo.mode, demo.ret), (DemoMode::Imitate, 5.0));
             demo.embeddings
                 .iter()
@@ -392,7 +430,9 @@ mod tests {
         assert_eq!(demo_from(None), vec![7, 9]);
         // Exploration draws by 1/sqrt(n) alone, whatever the start.
         let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let explore = sample_demo(&b, &explore_only(), Some(&emb(&[0])), &mut rng).unwrap();
+        let explore = sample_demo(&b, &explore_only(), Some(&emb(&[0])), false, &mut rng)
+            .drawn()
+            .unwrap();
         let entry = b.entry_index(&explore.target()).unwrap();
         assert_eq!(explore.embeddings, b.trajectory_embeddings(entry));
     }
@@ -519,7 +559,8 @@ mod tests {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             (0..20)
                 .map(|_| {
-                    sample_demo(&b, &explore_only(), None, &mut rng)
+                    sample_demo(&b, &explore_only(), None, false, &mut rng)
+                        .drawn()
                         .unwrap()
                         .target()
                 })
@@ -527,5 +568,78 @@ mod tests {
         };
         assert_eq!(draw(9), draw(9));
         assert_ne!(draw(9), draw(10));
+    }
+
+    #[test]
+    fn an_exploration_only_env_sits_out_the_imitation_draws_and_keeps_the_exploration_ones() {
+        let mut b = TrajectoryBuffer::new();
+        for x in 0..50 {
+            b.update(&episode(0, &[(x, x as f32), (x + 100, 0.0)]));
+        }
+        assert_eq!(
+            sample_demo(
+                &TrajectoryBuffer::new(),
+                &explore_only(),
+                None,
+                true,
+                &mut ChaCha8Rng::seed_from_u64(0)
+            ),
+            DemoDraw::Empty
+        );
+        // Table 2's threshold reached: every draw is imitation, which such an env sits out.
+        let satisfied = satisfied_at(49.0);
+        for seed in 0..20 {
+            let draw = |only| {
+                sample_demo(
+                    &b,
+                    &satisfied,
+                    None,
+                    only,
+                    &mut ChaCha8Rng::seed_from_u64(seed),
+                )
+            };
+            assert_eq!(draw(true), DemoDraw::SitOut);
+            assert!(matches!(
+                draw(false),
+                DemoDraw::Drawn(Demo {
+                    mode: DemoMode::Imitate,
+                    ..
+                })
+            ));
+        }
+        // Appendix I's schedule halfway: the env sits out the imitation half and gets the
+        // very demonstration a trained env gets from the same seed in the other half.
+        let halfway = BufferConfig {
+            switch: SwitchRule::Steps,
+            total_steps: 2 * b.steps_ingested(),
+            ..BufferConfig::default()
+        };
+        let mut sat_out = 0;
+        for seed in 0..2_000 {
+            let draw = |only| {
+                sample_demo(
+                    &b,
+                    &halfway,
+                    None,
+                    only,
+                    &mut ChaCha8Rng::seed_from_u64(seed),
+                )
+            };
+            match (draw(true), draw(false)) {
+                (DemoDraw::SitOut, DemoDraw::Drawn(trained)) => {
+                    assert_eq!(trained.mode, DemoMode::Imitate);
+                    sat_out += 1;
+                }
+                (DemoDraw::Drawn(own), DemoDraw::Drawn(trained)) => {
+                    assert_eq!(own.mode, DemoMode::Explore);
+                    assert_eq!(own, trained);
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        assert!(
+            (900..1_100).contains(&sat_out),
+            "{sat_out} of 2,000 sat out"
+        );
     }
 }

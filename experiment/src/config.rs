@@ -218,6 +218,11 @@ pub struct ActorsConfig {
     /// buffer (Alg. 2): where the learner sets the pace, they buy exploration for the
     /// actors' spare CPU without adding policy lag.
     pub trained_envs: Option<usize>,
+    /// Whether those other envs act the episodes Alg. 3 draws for imitation too. Off, they
+    /// sit them out: an imitation episode only they act teaches the learner nothing, and
+    /// their steps would take the CPU from the learner that imitation waits on
+    /// (docs/results.md, "Imitation by the trained envs").
+    pub untrained_envs_imitate: bool,
     /// T: steps per env in one rollout segment.
     pub rollout_len: usize,
     /// Async mode: how many rounds an actor may run ahead of what the learner has trained
@@ -242,6 +247,7 @@ impl Default for ActorsConfig {
             count: 2,
             envs: 16,
             trained_envs: None,
+            untrained_envs_imitate: false,
             rollout_len: 32,
             max_rounds_ahead: 1,
             outbox_episodes: 1024,

@@ -11,8 +11,14 @@ pub enum BufferRequest {
     /// Alg. 3: a demonstration for a new episode that starts at `start` (e_0, after the
     /// env's warm-up; `None` where no episode is meant); `seed` makes the draw reproducible.
     /// An imitation demonstration leads from `start` where the buffer holds a trajectory
-    /// from it that returns as much.
-    Demo { seed: u64, start: Option<Embedding> },
+    /// from it that returns as much. `exploration_only`: the env acts for the buffer alone
+    /// (the learner does not train on it), so it sits out an episode Alg. 3 draws for
+    /// imitation ([`BufferResponse::SitOut`]).
+    Demo {
+        seed: u64,
+        start: Option<Embedding>,
+        exploration_only: bool,
+    },
     /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, starting at a
     /// multiple of `align` (where the actor's demonstration chunks start when it follows
     /// perfectly), each with `lookahead` embeddings past its last action.
@@ -41,11 +47,14 @@ pub enum BufferRequest {
     Ledger { actor: u32, host: String },
 }
 
-/// The answer to a [`BufferRequest`], same variant order.
+/// The answer to a [`BufferRequest`], same variant order (a `Demo` request is answered
+/// by `Demo` or `SitOut`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum BufferResponse {
     /// `None` while the buffer is empty.
     Demo(Option<Demo>),
+    /// Alg. 3 drew imitation for an exploration-only env: it acts no episode this time.
+    SitOut,
     SlBatch(Vec<SlWindow>),
     Stats(Stats),
     Top(Vec<EntryInfo>),

@@ -195,7 +195,11 @@ fn demo_round_trips(client: &mut BufferClient, n: u64) -> Vec<f64> {
             let t = Instant::now();
             let r = client
                 .request(
-                    &BufferRequest::Demo { seed, start: None },
+                    &BufferRequest::Demo {
+                        seed,
+                        start: None,
+                        exploration_only: false,
+                    },
                     Duration::from_secs(5),
                 )
                 .unwrap();

@@ -289,6 +289,7 @@ fn demo_from(client: &mut ipc::BufferClient, start: Option<[i32; 2]>) -> Vec<Vec
     let request = BufferRequest::Demo {
         seed: 1,
         start: start.map(|v| Embedding::new(&v).unwrap()),
+        exploration_only: false,
     };
     match client.request(&request, Duration::from_secs(10)).unwrap() {
         BufferResponse::Demo(Some(demo)) => {
@@ -339,6 +340,16 @@ fn an_imitation_demonstration_leads_from_the_episodes_own_start_and_survives_a_k
         from_rare.clone(),
     ];
     assert_eq!(answers(&mut client), expected);
+    // An env the learner does not train on sits imitation out.
+    let untrained = BufferRequest::Demo {
+        seed: 1,
+        start: Some(Embedding::new(&[0, 0]).unwrap()),
+        exploration_only: true,
+    };
+    assert_eq!(
+        client.request(&untrained, timeout).unwrap(),
+        BufferResponse::SitOut
+    );
 
     // Killed and started again, the service restores the starts' trajectories from its
     // log, and again after a snapshot of them.

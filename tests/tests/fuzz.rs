@@ -300,10 +300,12 @@ fn ipc_buffer_requests_and_answers() {
         BufferRequest::Demo {
             seed: 3,
             start: None,
+            exploration_only: false,
         },
         BufferRequest::Demo {
             seed: 4,
             start: Some(Embedding::new(&[1, 2, 3]).unwrap()),
+            exploration_only: true,
         },
         BufferRequest::SlBatch {
             seed: 1,
@@ -338,6 +340,7 @@ fn ipc_buffer_requests_and_answers() {
             ret: 2.0,
         })),
         BufferResponse::Demo(None),
+        BufferResponse::SitOut,
         BufferResponse::SlBatch(vec![protocol::SlWindow {
             start: 0,
             trajectory_len: ep.len() as u32,
@@ -601,7 +604,7 @@ fn buffer_log_records_and_snapshots() {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let _ = (buffer.best(), buffer.recent_means(), buffer.total_visits());
         let start = buffer.state().from_start.keys().next().copied();
-        let _ = sampling::sample_demo(&buffer, &config, start.as_ref(), &mut rng);
+        let _ = sampling::sample_demo(&buffer, &config, start.as_ref(), false, &mut rng);
         let shape = sampling::WindowShape {
             window: 4,
             lookahead: 2,

@@ -125,6 +125,56 @@ fn envs_beyond_the_trained_ones_feed_the_buffer_alone() {
     assert!(leftover_ipc_files(&run).is_empty());
 }
 
+#[test]
+fn envs_beyond_the_trained_ones_sit_out_imitation() {
+    // Return 1 (an apple) turns imitation on within the first episodes.
+    let imitation_of = |run: &str, also_untrained: bool| {
+        let dir = scratch_dir(run).join("run");
+        let untrained_imitate = format!("actors.untrained_envs_imitate={also_untrained}");
+        let extra = [
+            "--steps",
+            "20000",
+            "--set",
+            "actors.envs=6",
+            "--set",
+            "actors.trained_envs=2",
+            "--set",
+            "buffer.satisfactory_return=1",
+            "--set",
+            &untrained_imitate,
+        ];
+        dtsil_run(run, &dir, &extra);
+        let episodes = dump(&dir, usize::MAX);
+        assert!(no_process_of(run));
+        assert!(leftover_ipc_files(run).is_empty());
+        // Per env (of either actor): its episodes, and its imitation ones.
+        let mut per_env = [(0u32, 0u32); 6];
+        for e in &episodes {
+            let env = e["header"]["env"].as_u64().unwrap() as usize;
+            per_env[env].0 += 1;
+            if e["header"]["demo_mode"] == "imitate" {
+                per_env[env].1 += 1;
+            }
+        }
+        per_env
+    };
+    let sat_out = imitation_of(&unique_run("sitout"), false);
+    assert!(
+        sat_out[..2].iter().all(|&(_, imitate)| imitate > 20),
+        "{sat_out:?}"
+    );
+    // The others acted their episodes until the switch, and nothing after it.
+    assert!(
+        sat_out[2..]
+            .iter()
+            .all(|&(episodes, imitate)| episodes > 0 && imitate == 0),
+        "{sat_out:?}"
+    );
+    // Asked to, they imitate as the trained envs do.
+    let acted = imitation_of(&unique_run("untrainedim"), true);
+    assert!(acted.iter().all(|&(_, imitate)| imitate > 20), "{acted:?}");
+}
+
 /// A 20,000-step run of a baseline `algo`, checked to have asked for no demonstration and
 /// trained on no SL batch; its run id, folder and metrics lines.
 fn baseline_run(algo: &str) -> (String, PathBuf, Vec<Metrics>) {

@@ -9,10 +9,11 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-/// Encodes, in one batched call, every slot whose chunk changed.
+/// Encodes, in one batched call, every acting slot whose chunk changed (a slot sitting out
+/// keeps its flag until it acts again).
 pub fn encode_pending(inference: &Inference, slots: &mut [Slot], feature_dim: usize) {
     let pending: Vec<usize> = (0..slots.len())
-        .filter(|&i| slots[i].needs_encoding)
+        .filter(|&i| slots[i].needs_encoding && !slots[i].sitting_out)
         .collect();
     if pending.is_empty() {
         return;
@@ -33,8 +34,11 @@ pub fn encode_pending(inference: &Inference, slots: &mut [Slot], feature_dim: us
 }
 
 /// The batched forward pass's inputs: features of e_t, GRU states, demo encodings and, for
-/// a pixel policy, the stacked frames o_t.
+/// a pixel policy, the stacked frames o_t, one row per acting slot.
 pub struct BatchInputs {
+    /// The slot of each row of the last forward pass, in slot order: the slots sitting out
+    /// have none.
+    pub rows: Vec<usize>,
     pub x: Vec<f32>,
     pub h: Vec<f32>,
     pub demo: Vec<f32>,
@@ -55,6 +59,7 @@ impl BatchInputs {
         observation_len: usize,
     ) -> Self {
         Self {
+            rows: Vec::with_capacity(k),
             x: vec![0.0; k * feature_dim],
             h: vec![0.0; k * hidden],
             demo: vec![0.0; k * encoding_len],
@@ -64,18 +69,22 @@ impl BatchInputs {
         }
     }
 
-    /// Env `i`'s o_t as the last forward pass saw it.
+    /// Row `i`'s o_t as the last forward pass saw it.
     pub fn observation(&self, i: usize) -> &[u8] {
         &self.frames[i * self.observation_len..(i + 1) * self.observation_len]
     }
 
-    /// Lays the slots' inputs out and runs the policy on them (chunks that changed are
-    /// encoded first): `out` then holds every env's policy outputs, value and next GRU state.
+    /// Lays the acting slots' inputs out and runs the policy on them (chunks that changed
+    /// are encoded first): `out` then holds each row's policy outputs, value and next GRU
+    /// state, and `rows` the slot of each row.
     pub fn forward(&mut self, inference: &Inference, slots: &mut [Slot], feature_dim: usize) {
         encode_pending(inference, slots, feature_dim);
+        self.rows.clear();
+        self.rows
+            .extend((0..slots.len()).filter(|&i| !slots[i].sitting_out));
         let hidden = slots[0].h.len();
         let encoding_len = slots[0].demo_encoding.len();
-        for (i, slot) in slots.iter().enumerate() {
+        for (i, slot) in self.rows.iter().map(|&s| &slots[s]).enumerate() {
             slot.env.features(
                 &slot.env.embedding(),
                 &mut self.x[i * feature_dim..(i + 1) * feature_dim],
@@ -94,12 +103,16 @@ impl BatchInputs {
                     .write_observation(&mut self.frames[i * o..(i + 1) * o]);
             }
         }
+        let k = self.rows.len();
+        if k == 0 {
+            return;
+        }
         inference.step_frames_into(
-            &self.demo,
-            &self.h,
-            &self.x,
-            &self.frames,
-            slots.len(),
+            &self.demo[..k * encoding_len],
+            &self.h[..k * hidden],
+            &self.x[..k * feature_dim],
+            &self.frames[..k * self.observation_len],
+            k,
             &mut self.out,
         );
     }

@@ -31,6 +31,8 @@ pub enum DemoReply {
     Empty,
     /// The buffer service is away: the caller falls back on the slot's last one.
     Away,
+    /// Alg. 3 drew imitation for an exploration-only env: it acts no episode this time.
+    SitOut,
 }
 
 /// Whether the actor goes on, after a wait that a termination signal may have cut short.
@@ -185,18 +187,25 @@ impl<'a> BufferLink<'a> {
     }
 
     /// Alg. 3 through the buffer service: a demonstration drawn with `seed` for an episode
-    /// that starts at `start`.
-    pub fn demo(&mut self, seed: u64, start: Embedding) -> Result<DemoReply, ActorError> {
+    /// that starts at `start`, of an env that sits out imitation if `exploration_only`.
+    pub fn demo(
+        &mut self,
+        seed: u64,
+        start: Embedding,
+        exploration_only: bool,
+    ) -> Result<DemoReply, ActorError> {
         if self.away_since.is_some() {
             return Ok(DemoReply::Away);
         }
         let request = BufferRequest::Demo {
             seed,
             start: Some(start),
+            exploration_only,
         };
         match self.client.request(&request, self.timeout()) {
             Ok(BufferResponse::Demo(Some(demo))) => Ok(DemoReply::Drawn(demo)),
             Ok(BufferResponse::Demo(None)) => Ok(DemoReply::Empty),
+            Ok(BufferResponse::SitOut) => Ok(DemoReply::SitOut),
             Ok(other) => Err(IpcError::UnexpectedAnswer {
                 request: "demo",
                 answer: format!("{other:?}"),

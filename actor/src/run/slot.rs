@@ -36,6 +36,9 @@ pub struct Slot {
     pub episodes_done: u64,
     /// The demonstration of the last episode, followed again while the buffer is away.
     pub last_demo: Option<(DemoMode, Vec<Embedding>)>,
+    /// The env sits out this round (an exploration-only env drew imitation): it takes no
+    /// step and asks for a demonstration again when the next round begins.
+    pub sitting_out: bool,
     pub segment: RolloutSegment,
     /// Index of the current chunk in `segment.chunks`, once a step of this segment used it.
     pub segment_chunk: Option<u16>,
@@ -74,6 +77,7 @@ impl Slot {
             },
             episodes_done: first_episode,
             last_demo: None,
+            sitting_out: false,
             segment: RolloutSegment::default(),
             segment_chunk: None,
             episode_frames,

@@ -230,8 +230,11 @@ impl<'a> Actor<'a> {
     /// Env `i`'s next episode: the seeded reset, then Alg. 3 through the buffer service for
     /// the start it gave, drawn with a seed from the slot's own RNG so the draw is
     /// reproducible (while the buffer is away, the slot's last demonstration again; the
-    /// baselines follow none). The draw's seed is taken from the RNG before the reset's.
+    /// baselines follow none). The draw's seed is taken from the RNG before the reset's. An
+    /// env the learner does not train on sits out an imitation draw until the next round,
+    /// unless `actors.untrained_envs_imitate`.
     fn begin_episode(&mut self, i: usize) -> Result<(), ActorError> {
+        let exploration_only = i >= self.trained_envs && !self.config.actors.untrained_envs_imitate;
         let slot = &mut self.slots[i];
         let demo_seed: Option<u64> = self.imitates.then(|| slot.rng.random());
         let reset_seed = slot.rng.random();
@@ -240,15 +243,20 @@ impl<'a> Actor<'a> {
             .map_err(|source| ActorError::Step { env: i, source })?;
         let demo = match demo_seed {
             Some(seed) => {
-                match self.buffer.demo(seed, start)? {
+                match self.buffer.demo(seed, start, exploration_only)? {
                     DemoReply::Drawn(d) => slot.last_demo = Some((d.mode, d.embeddings)),
                     DemoReply::Empty => slot.last_demo = None,
                     DemoReply::Away => {}
+                    DemoReply::SitOut => {
+                        slot.sitting_out = true;
+                        return Ok(());
+                    }
                 }
                 slot.last_demo.clone()
             }
             None => None,
         };
+        slot.sitting_out = false;
         let header = EpisodeHeader {
             actor: self.id,
             env: i as u32,
@@ -259,28 +267,31 @@ impl<'a> Actor<'a> {
         Ok(())
     }
 
-    /// One step of every env: one batched forward pass, an action per env (the policy's, or
-    /// a random one after a completed demonstration), Eq. 1's reward, the rollout segment
-    /// extended; a finished episode goes to the buffer and the next one begins.
+    /// One step of every acting env: one batched forward pass, an action per env (the
+    /// policy's, or a random one after a completed demonstration), Eq. 1's reward, the
+    /// rollout segment extended; a finished episode goes to the buffer and the next one
+    /// begins.
     pub fn step(&mut self) -> Result<Flow, ActorError> {
         let episode_round = self.config.run.sync.then_some(self.round);
         let feature_dim = self.feature_dim;
         let inference = &self.policy.inference;
         let width = inference.config().n_actions();
         self.inputs.forward(inference, &mut self.slots, feature_dim);
-        for i in 0..self.slots.len() {
+        // Row r of the forward pass is env i's.
+        for r in 0..self.inputs.rows.len() {
+            let i = self.inputs.rows[r];
             let slot = &mut self.slots[i];
             let out = &self.inputs.out;
             let (action, log_prob) = draw_action(
                 self.action_space,
                 slot.mode,
-                &out.policy[i * width..(i + 1) * width],
+                &out.policy[r * width..(r + 1) * width],
                 self.policy.inference.log_std(),
                 &mut slot.rng,
             );
             let embedding = slot.env.embedding();
             if let Some(frames) = &mut slot.episode_frames {
-                frames.push(self.inputs.observation(i));
+                frames.push(self.inputs.observation(r));
             }
             let transition = slot
                 .env
@@ -309,20 +320,20 @@ impl<'a> Actor<'a> {
                     let seg = &mut slot.segment;
                     // x holds the features of e_t, the state this action was taken in.
                     seg.features
-                        .extend_from_slice(&self.inputs.x[i * feature_dim..(i + 1) * feature_dim]);
+                        .extend_from_slice(&self.inputs.x[r * feature_dim..(r + 1) * feature_dim]);
                     seg.embeddings.push(embedding);
                     if self.inputs.observation_len > 0 {
-                        seg.frames.push(self.inputs.observation(i));
+                        seg.frames.push(self.inputs.observation(r));
                     }
                     seg.chunk.push(chunk);
                     seg.reset.push(slot.reset_next);
                     seg.actions.push(action);
                     seg.log_probs.push(log_prob);
-                    seg.values.push(out.values[i]);
+                    seg.values.push(out.values[r]);
                     seg.rewards.push(reward);
                     seg.dones.push(transition.done || hands_over);
                 }
-                slot.h.copy_from_slice(&out.h[i * hidden..(i + 1) * hidden]);
+                slot.h.copy_from_slice(&out.h[r * hidden..(r + 1) * hidden]);
                 slot.reset_next = false;
                 if hands_over {
                     slot.mode = Mode::Random;
@@ -360,6 +371,13 @@ impl<'a> Actor<'a> {
     /// One round: `rollout_len` steps, bootstrap values by the weights that acted, the
     /// rollout to the learner, then the weights the next round must act by.
     pub fn round(&mut self) -> Result<Flow, ActorError> {
+        // Envs that sat out draw again, in env order (reproducible in sync mode).
+        for i in 0..self.slots.len() {
+            if self.slots[i].sitting_out {
+                self.begin_episode(i)?;
+            }
+        }
+        let steps_before = self.env_steps;
         for _ in 0..self.config.actors.rollout_len {
             if self.step()? == Flow::Stop {
                 return Ok(Flow::Stop);
@@ -370,8 +388,10 @@ impl<'a> Actor<'a> {
         self.inputs
             .forward(&self.policy.inference, &mut self.slots, self.feature_dim);
         // The other envs' segments stay empty (`step` keeps none): nothing to send or start.
+        // The trained envs never sit out, so they are the first rows.
         let mut segments = Vec::with_capacity(self.trained_envs);
         for (i, slot) in self.slots.iter_mut().enumerate().take(self.trained_envs) {
+            debug_assert_eq!(self.inputs.rows[i], i);
             let last_done = slot.segment.dones.last().copied().unwrap_or(true);
             slot.segment.bootstrap_value = if last_done || slot.mode == Mode::Random {
                 0.0
@@ -390,7 +410,7 @@ impl<'a> Actor<'a> {
             actor: self.id,
             round: self.round,
             weight_version: self.policy.version,
-            env_steps: (self.slots.len() * self.config.actors.rollout_len) as u64,
+            env_steps: self.env_steps - steps_before,
             segments,
         };
         match self.rollouts.send(&rollout, IPC_TIMEOUT) {
