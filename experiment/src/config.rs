@@ -218,11 +218,11 @@ pub struct ActorsConfig {
     /// buffer (Alg. 2): where the learner sets the pace, they buy exploration for the
     /// actors' spare CPU without adding policy lag.
     pub trained_envs: Option<usize>,
-    /// Whether those other envs act the episodes Alg. 3 draws for imitation too. Off, they
-    /// sit them out: an imitation episode only they act teaches the learner nothing, and
-    /// their steps would take the CPU from the learner that imitation waits on
-    /// (docs/results.md, "Imitation by the trained envs").
-    pub untrained_envs_imitate: bool,
+    /// Whether those other envs sit out the episodes Alg. 3 draws for imitation: such an
+    /// episode teaches the learner nothing and its steps take the learner's CPU, but it is
+    /// also how the rarer starts come by a best trajectory of their own (docs/results.md,
+    /// "Imitation by the trained envs"). Off by default.
+    pub untrained_envs_sit_out_imitation: bool,
     /// T: steps per env in one rollout segment.
     pub rollout_len: usize,
     /// Async mode: how many rounds an actor may run ahead of what the learner has trained
@@ -247,7 +247,7 @@ impl Default for ActorsConfig {
             count: 2,
             envs: 16,
             trained_envs: None,
-            untrained_envs_imitate: false,
+            untrained_envs_sit_out_imitation: false,
             rollout_len: 32,
             max_rounds_ahead: 1,
             outbox_episodes: 1024,

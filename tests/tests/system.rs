@@ -126,11 +126,11 @@ fn envs_beyond_the_trained_ones_feed_the_buffer_alone() {
 }
 
 #[test]
-fn envs_beyond_the_trained_ones_sit_out_imitation() {
+fn envs_beyond_the_trained_ones_sit_out_imitation_when_asked_to() {
     // Return 1 (an apple) turns imitation on within the first episodes.
-    let imitation_of = |run: &str, also_untrained: bool| {
+    let imitation_of = |run: &str, sit_out: bool| {
         let dir = scratch_dir(run).join("run");
-        let untrained_imitate = format!("actors.untrained_envs_imitate={also_untrained}");
+        let sit_out = format!("actors.untrained_envs_sit_out_imitation={sit_out}");
         let extra = [
             "--steps",
             "20000",
@@ -141,7 +141,7 @@ fn envs_beyond_the_trained_ones_sit_out_imitation() {
             "--set",
             "buffer.satisfactory_return=1",
             "--set",
-            &untrained_imitate,
+            &sit_out,
         ];
         dtsil_run(run, &dir, &extra);
         let episodes = dump(&dir, usize::MAX);
@@ -158,7 +158,7 @@ fn envs_beyond_the_trained_ones_sit_out_imitation() {
         }
         per_env
     };
-    let sat_out = imitation_of(&unique_run("sitout"), false);
+    let sat_out = imitation_of(&unique_run("sitout"), true);
     assert!(
         sat_out[..2].iter().all(|&(_, imitate)| imitate > 20),
         "{sat_out:?}"
@@ -170,8 +170,8 @@ fn envs_beyond_the_trained_ones_sit_out_imitation() {
             .all(|&(episodes, imitate)| episodes > 0 && imitate == 0),
         "{sat_out:?}"
     );
-    // Asked to, they imitate as the trained envs do.
-    let acted = imitation_of(&unique_run("untrainedim"), true);
+    // By default they imitate as the trained envs do.
+    let acted = imitation_of(&unique_run("untrainedim"), false);
     assert!(acted.iter().all(|&(_, imitate)| imitate > 20), "{acted:?}");
 }
 

@@ -231,10 +231,11 @@ impl<'a> Actor<'a> {
     /// the start it gave, drawn with a seed from the slot's own RNG so the draw is
     /// reproducible (while the buffer is away, the slot's last demonstration again; the
     /// baselines follow none). The draw's seed is taken from the RNG before the reset's. An
-    /// env the learner does not train on sits out an imitation draw until the next round,
-    /// unless `actors.untrained_envs_imitate`.
+    /// env the learner does not train on sits out an imitation draw until the next round
+    /// where `actors.untrained_envs_sit_out_imitation` says so.
     fn begin_episode(&mut self, i: usize) -> Result<(), ActorError> {
-        let exploration_only = i >= self.trained_envs && !self.config.actors.untrained_envs_imitate;
+        let exploration_only =
+            i >= self.trained_envs && self.config.actors.untrained_envs_sit_out_imitation;
         let slot = &mut self.slots[i];
         let demo_seed: Option<u64> = self.imitates.then(|| slot.rng.random());
         let reset_seed = slot.rng.random();
