@@ -96,8 +96,8 @@ pub enum DemoDraw {
     Empty,
     Drawn(Demo),
     /// Imitation was drawn for an env that acts for exploration alone: it sits the episode
-    /// out, since the learner would not train on it and the best trajectory is what every
-    /// trained env already imitates.
+    /// out, since the learner would not train on it (the actor asks so only where
+    /// `actors.untrained_envs_sit_out_imitation` is on).
     SitOut,
 }
 

@@ -230,9 +230,9 @@ impl<'a> Actor<'a> {
     /// Env `i`'s next episode: the seeded reset, then Alg. 3 through the buffer service for
     /// the start it gave, drawn with a seed from the slot's own RNG so the draw is
     /// reproducible (while the buffer is away, the slot's last demonstration again; the
-    /// baselines follow none). The draw's seed is taken from the RNG before the reset's. An
-    /// env the learner does not train on sits out an imitation draw until the next round
-    /// where `actors.untrained_envs_sit_out_imitation` says so.
+    /// baselines follow none). The draw's seed is taken from the RNG before the reset's.
+    /// Where `actors.untrained_envs_sit_out_imitation` says so, an env the learner does not
+    /// train on sits out an imitation draw until the next round.
     fn begin_episode(&mut self, i: usize) -> Result<(), ActorError> {
         let exploration_only =
             i >= self.trained_envs && self.config.actors.untrained_envs_sit_out_imitation;
