@@ -4,7 +4,7 @@ use buffer_service::buffer::TrajectoryBuffer;
 use buffer_service::sampling;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use experiment::config::BufferConfig;
-use protocol::{Action, Embedding, Episode, EpisodeHeader, Step};
+use protocol::{Action, Embedding, Episode, EpisodeHeader, SitOut, Step};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -84,10 +84,14 @@ fn sample_demo(c: &mut Criterion) {
     let start = buffer.state().from_start.keys().next().copied();
     let mut group = c.benchmark_group("alg3_sample_demo");
     group.bench_function("explore", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &explore, start.as_ref(), false, &mut rng))
+        b.iter(|| {
+            sampling::sample_demo(&buffer, &explore, start.as_ref(), SitOut::Nothing, &mut rng)
+        })
     });
     group.bench_function("imitate_top_1pct", |b| {
-        b.iter(|| sampling::sample_demo(&buffer, &imitate, start.as_ref(), false, &mut rng))
+        b.iter(|| {
+            sampling::sample_demo(&buffer, &imitate, start.as_ref(), SitOut::Nothing, &mut rng)
+        })
     });
     group.finish();
 }

@@ -214,12 +214,12 @@ impl BufferCore {
             BufferRequest::Demo {
                 seed,
                 start,
-                exploration_only,
+                sit_out,
             } => match sampling::sample_demo(
                 b,
                 &self.config,
                 start.as_ref(),
-                *exploration_only,
+                *sit_out,
                 &mut ChaCha8Rng::seed_from_u64(*seed),
             ) {
                 DemoDraw::Drawn(demo) => BufferResponse::Demo(Some(demo)),

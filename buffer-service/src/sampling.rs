@@ -3,7 +3,7 @@
 
 use crate::buffer::{StoredPrefix, TrajectoryBuffer};
 use experiment::config::{BufferConfig, SwitchRule};
-use protocol::{Demo, DemoMode, Embedding, SlWindow};
+use protocol::{Demo, DemoMode, Embedding, SitOut, SlWindow};
 use rand::{Rng, RngExt};
 
 /// The probability that the next demonstration is an imitation one.
@@ -95,9 +95,7 @@ pub enum DemoDraw {
     /// The buffer is empty: the episode follows the all-zero demonstration of §4.1.
     Empty,
     Drawn(Demo),
-    /// Imitation was drawn for an env that acts for exploration alone: it sits the episode
-    /// out, since the learner would not train on it (the actor asks so only where
-    /// `actors.untrained_envs_sit_out_imitation` is on).
+    /// An imitation draw of the kind the env sits out (its request's [`SitOut`]).
     SitOut,
 }
 
@@ -111,30 +109,34 @@ impl DemoDraw {
     }
 }
 
-/// Alg. 3: SampleDemo for an episode that starts at `start`. An `exploration_only` env (one
-/// whose steps the learner does not train on) sits out an imitation draw.
+/// Alg. 3: SampleDemo for an episode that starts at `start`, of an env that sits out the
+/// imitation draws `sit_out` names (one whose steps the learner does not train on).
 pub fn sample_demo(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
     start: Option<&Embedding>,
-    exploration_only: bool,
+    sit_out: SitOut,
     rng: &mut impl Rng,
 ) -> DemoDraw {
     if buffer.is_empty() {
         return DemoDraw::Empty;
     }
     let mode = draw_mode(buffer, config, rng);
-    if exploration_only && mode == DemoMode::Imitate {
+    if mode == DemoMode::Imitate && sit_out == SitOut::Imitation {
         return DemoDraw::SitOut;
     }
-    match trajectory_for(mode, buffer, config, rng, |_| start.copied()) {
-        Some(trajectory) => DemoDraw::Drawn(Demo {
-            mode,
-            embeddings: buffer.prefix_embeddings(&trajectory),
-            ret: trajectory.ret,
-        }),
-        None => DemoDraw::Empty,
+    let Some(trajectory) = trajectory_for(mode, buffer, config, rng, |_| start.copied()) else {
+        return DemoDraw::Empty;
+    };
+    let from_own_start = start.is_some_and(|start| buffer.prefix(&trajectory).0 == *start);
+    if mode == DemoMode::Imitate && sit_out == SitOut::OwnStartImitation && from_own_start {
+        return DemoDraw::SitOut;
     }
+    DemoDraw::Drawn(Demo {
+        mode,
+        embeddings: buffer.prefix_embeddings(&trajectory),
+        ret: trajectory.ret,
+    })
 }
 
 /// Alg. 3's draw, and the trajectory it gives an episode from `start` (asked for only in
@@ -287,7 +289,7 @@ mod tests {
         let mut counts = [0u64; 5];
         let config = explore_only();
         for _ in 0..100_000 {
-            let demo = sample_demo(&b, &config, None, false, &mut rng)
+            let demo = sample_demo(&b, &config, None, SitOut::Nothing, &mut rng)
                 .drawn()
                 .unwrap();
             assert_eq!(demo.mode, DemoMode::Explore);
@@ -320,7 +322,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut seen: HashMap<i32, u64> = HashMap::new();
         for _ in 0..3000 {
-            let demo = sample_demo(&b, &config, None, false, &mut rng)
+            let demo = sample_demo(&b, &config, None, SitOut::Nothing, &mut rng)
                 .drawn()
                 .unwrap();
             assert_eq!(demo.mode, DemoMode::Imitate);
@@ -344,7 +346,9 @@ mod tests {
         let draws = |config: &BufferConfig, rng: &mut ChaCha8Rng| {
             let mut seen: HashMap<i32, u64> = HashMap::new();
             for _ in 0..300 {
-                let demo = sample_demo(&b, config, None, false, rng).drawn().unwrap();
+                let demo = sample_demo(&b, config, None, SitOut::Nothing, rng)
+                    .drawn()
+                    .unwrap();
                 assert_eq!(demo.mode, DemoMode::Imitate);
                 *seen.entry(demo.target().values()[0]).or_default() += 1;
             }
@@ -376,7 +380,7 @@ mod tests {
             ..BufferConfig::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let demo = sample_demo(&b, &config, None, false, &mut rng)
+        let demo = sample_demo(&b, &config, None, SitOut::Nothing, &mut rng)
             .drawn()
             .unwrap();
         assert_eq!(demo.mode, DemoMode::Imitate);
@@ -413,7 +417,7 @@ mod tests {
         let demo_from = |start: Option<i32>| {
             let start = start.map(|x| emb(&[x]));
             let mut rng = ChaCha8Rng::seed_from_u64(4);
-            let demo = sample_demo(&b, &config, start.as_ref(), false, &mut rng)
+            let demo = sample_demo(&b, &config, start.as_ref(), SitOut::Nothing, &mut rng)
                 .drawn()
                 .unwrap();
             assert_eq!((demo.mode, demo.ret), (DemoMode::Imitate, 5.0));
@@ -430,11 +434,50 @@ mod tests {
         assert_eq!(demo_from(None), vec![7, 9]);
         // Exploration draws by 1/sqrt(n) alone, whatever the start.
         let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let explore = sample_demo(&b, &explore_only(), Some(&emb(&[0])), false, &mut rng)
-            .drawn()
-            .unwrap();
+        let explore = sample_demo(
+            &b,
+            &explore_only(),
+            Some(&emb(&[0])),
+            SitOut::Nothing,
+            &mut rng,
+        )
+        .drawn()
+        .unwrap();
         let entry = b.entry_index(&explore.target()).unwrap();
         assert_eq!(explore.embeddings, b.trajectory_embeddings(entry));
+    }
+
+    #[test]
+    fn an_env_that_sits_out_own_start_imitation_acts_only_from_starts_without_a_trajectory() {
+        let b = buffer_with_two_ways_to_five();
+        let draw = |config: &BufferConfig, start: Option<i32>, sit_out, seed| {
+            let start = start.map(|x| emb(&[x]));
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            sample_demo(&b, config, start.as_ref(), sit_out, &mut rng)
+        };
+        let imitation = satisfied_at(5.0);
+        for seed in 0..20 {
+            // Start 0 has its own 5, and the entry's trajectory leads from 7: both sit out.
+            for start in [0, 7] {
+                let draw = draw(&imitation, Some(start), SitOut::OwnStartImitation, seed);
+                assert_eq!(draw, DemoDraw::SitOut, "start {start}");
+            }
+            // Start 4's best returns less, 3 was never seen, and no start at all: each
+            // gets the very demonstration a trained env gets, the entry's from 7.
+            for start in [Some(4), Some(3), None] {
+                let drawn = draw(&imitation, start, SitOut::OwnStartImitation, seed);
+                assert_eq!(drawn, draw(&imitation, start, SitOut::Nothing, seed));
+                let demo = drawn.drawn().unwrap();
+                assert_eq!(demo.embeddings.first(), Some(&emb(&[7])), "{start:?}");
+            }
+            // Exploration is drawn as for a trained env, from its own start too.
+            let explore = draw(&explore_only(), Some(0), SitOut::OwnStartImitation, seed);
+            assert_eq!(
+                explore,
+                draw(&explore_only(), Some(0), SitOut::Nothing, seed)
+            );
+            assert_eq!(explore.drawn().unwrap().mode, DemoMode::Explore);
+        }
     }
 
     #[test]
@@ -559,7 +602,7 @@ mod tests {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             (0..20)
                 .map(|_| {
-                    sample_demo(&b, &explore_only(), None, false, &mut rng)
+                    sample_demo(&b, &explore_only(), None, SitOut::Nothing, &mut rng)
                         .drawn()
                         .unwrap()
                         .target()
@@ -571,7 +614,7 @@ mod tests {
     }
 
     #[test]
-    fn an_exploration_only_env_sits_out_the_imitation_draws_and_keeps_the_exploration_ones() {
+    fn an_env_that_sits_out_imitation_sits_out_its_draws_and_keeps_the_exploration_ones() {
         let mut b = TrajectoryBuffer::new();
         for x in 0..50 {
             b.update(&episode(0, &[(x, x as f32), (x + 100, 0.0)]));
@@ -581,7 +624,7 @@ mod tests {
                 &TrajectoryBuffer::new(),
                 &explore_only(),
                 None,
-                true,
+                SitOut::Imitation,
                 &mut ChaCha8Rng::seed_from_u64(0)
             ),
             DemoDraw::Empty
@@ -589,18 +632,18 @@ mod tests {
         // Table 2's threshold reached: every draw is imitation, which such an env sits out.
         let satisfied = satisfied_at(49.0);
         for seed in 0..20 {
-            let draw = |only| {
+            let draw = |sit_out| {
                 sample_demo(
                     &b,
                     &satisfied,
                     None,
-                    only,
+                    sit_out,
                     &mut ChaCha8Rng::seed_from_u64(seed),
                 )
             };
-            assert_eq!(draw(true), DemoDraw::SitOut);
+            assert_eq!(draw(SitOut::Imitation), DemoDraw::SitOut);
             assert!(matches!(
-                draw(false),
+                draw(SitOut::Nothing),
                 DemoDraw::Drawn(Demo {
                     mode: DemoMode::Imitate,
                     ..
@@ -616,16 +659,16 @@ mod tests {
         };
         let mut sat_out = 0;
         for seed in 0..2_000 {
-            let draw = |only| {
+            let draw = |sit_out| {
                 sample_demo(
                     &b,
                     &halfway,
                     None,
-                    only,
+                    sit_out,
                     &mut ChaCha8Rng::seed_from_u64(seed),
                 )
             };
-            match (draw(true), draw(false)) {
+            match (draw(SitOut::Imitation), draw(SitOut::Nothing)) {
                 (DemoDraw::SitOut, DemoDraw::Drawn(trained)) => {
                     assert_eq!(trained.mode, DemoMode::Imitate);
                     sat_out += 1;

@@ -6,6 +6,7 @@ mod validate;
 
 pub use load::ConfigError;
 
+use protocol::SitOut;
 use serde::{Deserialize, Serialize};
 
 /// One experiment, as in `configs/*.toml`.
@@ -218,11 +219,12 @@ pub struct ActorsConfig {
     /// buffer (Alg. 2): where the learner sets the pace, they buy exploration for the
     /// actors' spare CPU without adding policy lag.
     pub trained_envs: Option<usize>,
-    /// Whether those other envs sit out the episodes Alg. 3 draws for imitation: such an
-    /// episode teaches the learner nothing and its steps take the learner's CPU, but it is
-    /// also how the rarer starts come by a best trajectory of their own (docs/results.md,
-    /// "Imitation by the trained envs"). Off by default.
-    pub untrained_envs_sit_out_imitation: bool,
+    /// Which of the episodes Alg. 3 draws for imitation those other envs sit out
+    /// (`"nothing"`, `"own_start_imitation"`, `"imitation"`): such an episode teaches the
+    /// learner nothing and its steps take the learner's CPU, but one from a start without
+    /// a trajectory of its own is how that start comes by one (docs/results.md, "Imitation
+    /// by the trained envs").
+    pub untrained_envs_sit_out: SitOut,
     /// T: steps per env in one rollout segment.
     pub rollout_len: usize,
     /// Async mode: how many rounds an actor may run ahead of what the learner has trained
@@ -247,7 +249,7 @@ impl Default for ActorsConfig {
             count: 2,
             envs: 16,
             trained_envs: None,
-            untrained_envs_sit_out_imitation: false,
+            untrained_envs_sit_out: SitOut::Nothing,
             rollout_len: 32,
             max_rounds_ahead: 1,
             outbox_episodes: 1024,

@@ -5,7 +5,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 /// Bumped on every change to a message type; checked on every message received.
-pub const PROTOCOL_VERSION: u16 = 9;
+pub const PROTOCOL_VERSION: u16 = 10;
 
 const MAGIC: [u8; 2] = *b"DT";
 const HEADER_LEN: usize = 4;

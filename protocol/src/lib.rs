@@ -26,7 +26,7 @@ pub use episode::{
 pub use frames::{EpisodeFrames, FramePacker, FrameSequence, PackedFrames};
 pub use messages::{
     ActorLedger, Best, BufferRequest, BufferResponse, Demo, EntryDetail, EntryInfo,
-    HOST_RATE_WINDOW_S, HostFigures, MAX_HOST_NAME, SlWindow, Stats,
+    HOST_RATE_WINDOW_S, HostFigures, MAX_HOST_NAME, SitOut, SlWindow, Stats,
 };
 pub use rollout::{Rollout, RolloutSegment, Weights};
 pub use run::RunId;

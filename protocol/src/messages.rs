@@ -11,13 +11,12 @@ pub enum BufferRequest {
     /// Alg. 3: a demonstration for a new episode that starts at `start` (e_0, after the
     /// env's warm-up; `None` where no episode is meant); `seed` makes the draw reproducible.
     /// An imitation demonstration leads from `start` where the buffer holds a trajectory
-    /// from it that returns as much. `exploration_only`: the env acts for the buffer alone
-    /// (the learner does not train on it), so it sits out an episode Alg. 3 draws for
-    /// imitation ([`BufferResponse::SitOut`]).
+    /// from it that returns as much. `sit_out`: which imitation draws the env sits out
+    /// ([`BufferResponse::SitOut`]).
     Demo {
         seed: u64,
         start: Option<Embedding>,
-        exploration_only: bool,
+        sit_out: SitOut,
     },
     /// Eq. 3: `batch` windows of up to `window` steps of stored trajectories, starting at a
     /// multiple of `align` (where the actor's demonstration chunks start when it follows
@@ -47,13 +46,32 @@ pub enum BufferRequest {
     Ledger { actor: u32, host: String },
 }
 
+/// Which of Alg. 3's imitation draws an env sits out. Only an env that acts for the buffer
+/// alone (one the learner does not train on, `actors.untrained_envs_sit_out`) asks for
+/// anything but `Nothing`: its imitation episode teaches the learner nothing, and its steps
+/// take the learner's CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SitOut {
+    /// It imitates as the trained envs do.
+    #[default]
+    Nothing,
+    /// A draw whose demonstration leads from the env's own start: that start has its
+    /// trajectory already, so the env acts only the imitation episodes from the starts
+    /// that have none yet, where one that completes the demonstration gives them one.
+    OwnStartImitation,
+    /// Every imitation draw.
+    Imitation,
+}
+
 /// The answer to a [`BufferRequest`], same variant order (a `Demo` request is answered
 /// by `Demo` or `SitOut`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum BufferResponse {
     /// `None` while the buffer is empty.
     Demo(Option<Demo>),
-    /// Alg. 3 drew imitation for an exploration-only env: it acts no episode this time.
+    /// Alg. 3 drew imitation that the env sits out (its request's [`SitOut`]): it acts no
+    /// episode this time.
     SitOut,
     SlBatch(Vec<SlWindow>),
     Stats(Stats),

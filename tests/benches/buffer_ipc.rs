@@ -10,7 +10,7 @@ use experiment::config::ExperimentConfig;
 use integration_tests::*;
 use ipc::{BufferClient, Endpoint};
 use policy::Trainer;
-use protocol::{BufferRequest, BufferResponse, RunId, Stats, Weights};
+use protocol::{BufferRequest, BufferResponse, RunId, SitOut, Stats, Weights};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -198,7 +198,7 @@ fn demo_round_trips(client: &mut BufferClient, n: u64) -> Vec<f64> {
                     &BufferRequest::Demo {
                         seed,
                         start: None,
-                        exploration_only: false,
+                        sit_out: SitOut::Nothing,
                     },
                     Duration::from_secs(5),
                 )

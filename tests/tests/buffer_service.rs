@@ -4,7 +4,8 @@
 use integration_tests::*;
 use ipc::Endpoint;
 use protocol::{
-    Action, BufferRequest, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, Step, codec,
+    Action, BufferRequest, BufferResponse, Embedding, Episode, EpisodeHeader, RunId, SitOut, Step,
+    codec,
 };
 use serde_json::Value;
 use std::fs;
@@ -289,7 +290,7 @@ fn demo_from(client: &mut ipc::BufferClient, start: Option<[i32; 2]>) -> Vec<Vec
     let request = BufferRequest::Demo {
         seed: 1,
         start: start.map(|v| Embedding::new(&v).unwrap()),
-        exploration_only: false,
+        sit_out: SitOut::Nothing,
     };
     match client.request(&request, Duration::from_secs(10)).unwrap() {
         BufferResponse::Demo(Some(demo)) => {
@@ -340,16 +341,28 @@ fn an_imitation_demonstration_leads_from_the_episodes_own_start_and_survives_a_k
         from_rare.clone(),
     ];
     assert_eq!(answers(&mut client), expected);
-    // An env the learner does not train on sits imitation out.
-    let untrained = BufferRequest::Demo {
+    // An env the learner does not train on sits out what it is asked to: every imitation
+    // draw, or those that lead from its own start.
+    let untrained = |start: [i32; 2], sit_out| BufferRequest::Demo {
         seed: 1,
-        start: Some(Embedding::new(&[0, 0]).unwrap()),
-        exploration_only: true,
+        start: Some(Embedding::new(&start).unwrap()),
+        sit_out,
     };
-    assert_eq!(
-        client.request(&untrained, timeout).unwrap(),
-        BufferResponse::SitOut
-    );
+    for (start, sit_out) in [
+        ([0, 0], SitOut::Imitation),
+        ([0, 0], SitOut::OwnStartImitation),
+        ([7, 7], SitOut::OwnStartImitation),
+    ] {
+        let answer = client.request(&untrained(start, sit_out), timeout).unwrap();
+        assert_eq!(answer, BufferResponse::SitOut, "{start:?}, {sit_out:?}");
+    }
+    match client
+        .request(&untrained([3, 3], SitOut::OwnStartImitation), timeout)
+        .unwrap()
+    {
+        BufferResponse::Demo(Some(demo)) => assert_eq!(demo.embeddings[0].values(), [7, 7]),
+        other => panic!("{other:?}"),
+    }
 
     // Killed and started again, the service restores the starts' trajectories from its
     // log, and again after a snapshot of them.

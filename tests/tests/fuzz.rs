@@ -23,7 +23,7 @@ use learner::sil::SilReplay;
 use policy::{PolicyConfig, PpoHyper, Trainer};
 use protocol::{
     Action, ActorLedger, BufferRequest, BufferResponse, Demo, DemoMode, Embedding, Episode,
-    EpisodeHeader, Rollout, RolloutSegment, Stats, Step, Weights, codec, framed,
+    EpisodeHeader, Rollout, RolloutSegment, SitOut, Stats, Step, Weights, codec, framed,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -300,12 +300,17 @@ fn ipc_buffer_requests_and_answers() {
         BufferRequest::Demo {
             seed: 3,
             start: None,
-            exploration_only: false,
+            sit_out: SitOut::Nothing,
         },
         BufferRequest::Demo {
             seed: 4,
             start: Some(Embedding::new(&[1, 2, 3]).unwrap()),
-            exploration_only: true,
+            sit_out: SitOut::OwnStartImitation,
+        },
+        BufferRequest::Demo {
+            seed: 5,
+            start: None,
+            sit_out: SitOut::Imitation,
         },
         BufferRequest::SlBatch {
             seed: 1,
@@ -604,7 +609,9 @@ fn buffer_log_records_and_snapshots() {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let _ = (buffer.best(), buffer.recent_means(), buffer.total_visits());
         let start = buffer.state().from_start.keys().next().copied();
-        let _ = sampling::sample_demo(&buffer, &config, start.as_ref(), false, &mut rng);
+        for sit_out in [SitOut::Nothing, SitOut::OwnStartImitation] {
+            let _ = sampling::sample_demo(&buffer, &config, start.as_ref(), sit_out, &mut rng);
+        }
         let shape = sampling::WindowShape {
             window: 4,
             lookahead: 2,

@@ -125,40 +125,51 @@ fn envs_beyond_the_trained_ones_feed_the_buffer_alone() {
     assert!(leftover_ipc_files(&run).is_empty());
 }
 
+/// A 20,000-step run with 6 envs per actor, 2 of them trained, where return 1 (an apple)
+/// turns imitation on within the first episodes; its episodes in the buffer's order.
+fn untrained_envs_run(run: &str, sit_out: &str, extra: &[&str]) -> Vec<Value> {
+    let dir = scratch_dir(run).join("run");
+    let sit_out = format!("actors.untrained_envs_sit_out={sit_out}");
+    let mut args = vec![
+        "--steps",
+        "20000",
+        "--set",
+        "actors.envs=6",
+        "--set",
+        "actors.trained_envs=2",
+        "--set",
+        "buffer.satisfactory_return=1",
+        "--set",
+        &sit_out,
+    ];
+    args.extend(extra);
+    dtsil_run(run, &dir, &args);
+    assert!(no_process_of(run));
+    assert!(leftover_ipc_files(run).is_empty());
+    dump(&dir, usize::MAX)
+}
+
+/// Per env (of either actor): its episodes, and its imitation ones.
+fn imitation_per_env(episodes: &[Value]) -> [(u32, u32); 6] {
+    let mut per_env = [(0u32, 0u32); 6];
+    for e in episodes {
+        let env = e["header"]["env"].as_u64().unwrap() as usize;
+        per_env[env].0 += 1;
+        if e["header"]["demo_mode"] == "imitate" {
+            per_env[env].1 += 1;
+        }
+    }
+    per_env
+}
+
+fn return_of(episode: &Value) -> f64 {
+    let rewards = episode["rewards"].as_array().unwrap();
+    rewards.iter().map(|r| r.as_f64().unwrap()).sum()
+}
+
 #[test]
 fn envs_beyond_the_trained_ones_sit_out_imitation_when_asked_to() {
-    // Return 1 (an apple) turns imitation on within the first episodes.
-    let imitation_of = |run: &str, sit_out: bool| {
-        let dir = scratch_dir(run).join("run");
-        let sit_out = format!("actors.untrained_envs_sit_out_imitation={sit_out}");
-        let extra = [
-            "--steps",
-            "20000",
-            "--set",
-            "actors.envs=6",
-            "--set",
-            "actors.trained_envs=2",
-            "--set",
-            "buffer.satisfactory_return=1",
-            "--set",
-            &sit_out,
-        ];
-        dtsil_run(run, &dir, &extra);
-        let episodes = dump(&dir, usize::MAX);
-        assert!(no_process_of(run));
-        assert!(leftover_ipc_files(run).is_empty());
-        // Per env (of either actor): its episodes, and its imitation ones.
-        let mut per_env = [(0u32, 0u32); 6];
-        for e in &episodes {
-            let env = e["header"]["env"].as_u64().unwrap() as usize;
-            per_env[env].0 += 1;
-            if e["header"]["demo_mode"] == "imitate" {
-                per_env[env].1 += 1;
-            }
-        }
-        per_env
-    };
-    let sat_out = imitation_of(&unique_run("sitout"), true);
+    let sat_out = imitation_per_env(&untrained_envs_run(&unique_run("sitout"), "imitation", &[]));
     assert!(
         sat_out[..2].iter().all(|&(_, imitate)| imitate > 20),
         "{sat_out:?}"
@@ -171,8 +182,60 @@ fn envs_beyond_the_trained_ones_sit_out_imitation_when_asked_to() {
         "{sat_out:?}"
     );
     // By default they imitate as the trained envs do.
-    let acted = imitation_of(&unique_run("untrainedim"), false);
+    let acted = imitation_per_env(&untrained_envs_run(
+        &unique_run("untrainedim"),
+        "nothing",
+        &[],
+    ));
     assert!(acted.iter().all(|&(_, imitate)| imitate > 20), "{acted:?}");
+}
+
+#[test]
+fn envs_beyond_the_trained_ones_imitate_only_from_starts_without_a_best_of_their_own() {
+    // Sync: a draw in round k sees exactly the episodes of the rounds before k.
+    let run = unique_run("sitownstart");
+    let episodes = untrained_envs_run(&run, "own_start_imitation", &["--sync"]);
+    let round = |e: &Value| e["header"]["round"].as_u64().unwrap();
+    let start = |e: &Value| embeddings_of(e)[0].clone();
+    // Whether every draw of round k from `from` would have led from it: an episode from
+    // there returned the most of any before round k.
+    let covered = |k: u64, from: &[i64]| {
+        let before = episodes.iter().filter(|e| round(e) < k);
+        let best = before
+            .clone()
+            .map(return_of)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let own = before
+            .filter(|e| start(e) == from)
+            .map(return_of)
+            .fold(f64::NEG_INFINITY, f64::max);
+        own >= best
+    };
+    let (mut untrained_imitation, mut previous_end) = (0, std::collections::HashMap::new());
+    for e in &episodes {
+        let env = (
+            e["header"]["actor"].as_u64(),
+            e["header"]["env"].as_u64().unwrap(),
+        );
+        // The episode was drawn between its env's last episode's round and its own.
+        let drawn_from = previous_end.insert(env, round(e)).unwrap_or(0);
+        if env.1 < 2 || e["header"]["demo_mode"] != "imitate" {
+            continue;
+        }
+        untrained_imitation += 1;
+        let from = start(e);
+        assert!(
+            (drawn_from..=round(e)).any(|k| !covered(k, &from)),
+            "an untrained env imitated from {from:?}, which had its best, in rounds \
+             {drawn_from}..={}",
+            round(e)
+        );
+    }
+    // Some starts still had none, and the trained envs imitated from every start.
+    let per_env = imitation_per_env(&episodes);
+    assert!(untrained_imitation > 0, "{per_env:?}");
+    let trained: u32 = per_env[..2].iter().map(|&(_, imitate)| imitate).sum();
+    assert!(untrained_imitation < trained * 2, "{per_env:?}");
 }
 
 /// A 20,000-step run of a baseline `algo`, checked to have asked for no demonstration and

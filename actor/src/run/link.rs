@@ -10,7 +10,9 @@
 use super::error::ActorError;
 use super::outbox::Outbox;
 use ipc::{BufferClient, Endpoint, EpisodeSender, IpcError};
-use protocol::{ActorLedger, BufferRequest, BufferResponse, Demo, Embedding, Episode, codec};
+use protocol::{
+    ActorLedger, BufferRequest, BufferResponse, Demo, Embedding, Episode, SitOut, codec,
+};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -187,12 +189,12 @@ impl<'a> BufferLink<'a> {
     }
 
     /// Alg. 3 through the buffer service: a demonstration drawn with `seed` for an episode
-    /// that starts at `start`, of an env that sits out imitation if `exploration_only`.
+    /// that starts at `start`, of an env that sits out the imitation draws `sit_out` names.
     pub fn demo(
         &mut self,
         seed: u64,
         start: Embedding,
-        exploration_only: bool,
+        sit_out: SitOut,
     ) -> Result<DemoReply, ActorError> {
         if self.away_since.is_some() {
             return Ok(DemoReply::Away);
@@ -200,7 +202,7 @@ impl<'a> BufferLink<'a> {
         let request = BufferRequest::Demo {
             seed,
             start: Some(start),
-            exploration_only,
+            sit_out,
         };
         match self.client.request(&request, self.timeout()) {
             Ok(BufferResponse::Demo(Some(demo))) => Ok(DemoReply::Drawn(demo)),

@@ -18,7 +18,7 @@ use experiment::follow::FollowRules;
 use experiment::seed::{self, stream};
 use ipc::{Endpoint, FramesSender, IpcError, RolloutSender, WeightsSubscriber};
 use policy::Inference;
-use protocol::{EpisodeFrames, EpisodeHeader, Rollout, RunId};
+use protocol::{EpisodeFrames, EpisodeHeader, Rollout, RunId, SitOut};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
@@ -231,11 +231,14 @@ impl<'a> Actor<'a> {
     /// the start it gave, drawn with a seed from the slot's own RNG so the draw is
     /// reproducible (while the buffer is away, the slot's last demonstration again; the
     /// baselines follow none). The draw's seed is taken from the RNG before the reset's.
-    /// Where `actors.untrained_envs_sit_out_imitation` says so, an env the learner does not
-    /// train on sits out an imitation draw until the next round.
+    /// An env the learner does not train on sits out the imitation draws
+    /// `actors.untrained_envs_sit_out` names, until the next round.
     fn begin_episode(&mut self, i: usize) -> Result<(), ActorError> {
-        let exploration_only =
-            i >= self.trained_envs && self.config.actors.untrained_envs_sit_out_imitation;
+        let sit_out = if i >= self.trained_envs {
+            self.config.actors.untrained_envs_sit_out
+        } else {
+            SitOut::Nothing
+        };
         let slot = &mut self.slots[i];
         let demo_seed: Option<u64> = self.imitates.then(|| slot.rng.random());
         let reset_seed = slot.rng.random();
@@ -244,7 +247,7 @@ impl<'a> Actor<'a> {
             .map_err(|source| ActorError::Step { env: i, source })?;
         let demo = match demo_seed {
             Some(seed) => {
-                match self.buffer.demo(seed, start, exploration_only)? {
+                match self.buffer.demo(seed, start, sit_out)? {
                     DemoReply::Drawn(d) => slot.last_demo = Some((d.mode, d.embeddings)),
                     DemoReply::Empty => slot.last_demo = None,
                     DemoReply::Away => {}
