@@ -122,14 +122,18 @@ pub fn sample_demo(
         return DemoDraw::Empty;
     }
     let mode = draw_mode(buffer, config, rng);
-    if mode == DemoMode::Imitate && sit_out == SitOut::Imitation {
-        return DemoDraw::SitOut;
-    }
     let Some(trajectory) = trajectory_for(mode, buffer, config, rng, |_| start.copied()) else {
         return DemoDraw::Empty;
     };
-    let from_own_start = start.is_some_and(|start| buffer.prefix(&trajectory).0 == *start);
-    if mode == DemoMode::Imitate && sit_out == SitOut::OwnStartImitation && from_own_start {
+    let sits_out = mode == DemoMode::Imitate
+        && match sit_out {
+            SitOut::Nothing => false,
+            SitOut::OwnStartImitation => {
+                start.is_some_and(|start| buffer.prefix(&trajectory).0 == *start)
+            }
+            SitOut::Imitation => true,
+        };
+    if sits_out {
         return DemoDraw::SitOut;
     }
     DemoDraw::Drawn(Demo {
