@@ -118,11 +118,8 @@ pub fn sample_demo(
     sit_out: SitOut,
     rng: &mut impl Rng,
 ) -> DemoDraw {
-    if buffer.is_empty() {
-        return DemoDraw::Empty;
-    }
-    let mode = draw_mode(buffer, config, rng);
-    let Some(trajectory) = trajectory_for(mode, buffer, config, rng, |_| start.copied()) else {
+    let Some((mode, trajectory)) = sample_trajectory(buffer, config, rng, |_| start.copied())
+    else {
         return DemoDraw::Empty;
     };
     let sits_out = mode == DemoMode::Imitate

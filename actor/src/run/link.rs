@@ -33,7 +33,7 @@ pub enum DemoReply {
     Empty,
     /// The buffer service is away: the caller falls back on the slot's last one.
     Away,
-    /// Alg. 3 drew imitation for an exploration-only env: it acts no episode this time.
+    /// Alg. 3 drew imitation of the kind the env sits out: it acts no episode this time.
     SitOut,
 }
 

@@ -36,8 +36,9 @@ pub struct Slot {
     pub episodes_done: u64,
     /// The demonstration of the last episode, followed again while the buffer is away.
     pub last_demo: Option<(DemoMode, Vec<Embedding>)>,
-    /// The env sits out this round (an exploration-only env drew imitation): it takes no
-    /// step and asks for a demonstration again when the next round begins.
+    /// The env sits out this round (it drew imitation of the kind
+    /// `actors.untrained_envs_sit_out` names): it takes no step and asks for a
+    /// demonstration again when the next round begins.
     pub sitting_out: bool,
     pub segment: RolloutSegment,
     /// Index of the current chunk in `segment.chunks`, once a step of this segment used it.
