@@ -1,15 +1,18 @@
 //! Where imitation episodes leave their demonstration (`dtsil-buffer follow`): the buffer's
 //! log is replayed through Alg. 2 in the order the buffer took it, and each imitation
 //! episode is followed, step by step and by Eq. 1's rules ([`DemoFollower`]), along the
-//! demonstration it was given: the best trajectory to its target, or from its start to its
-//! target, as the buffer held it when the episode came in (the actor drew it a little
+//! demonstration it was given: the best trajectory to its target (led onto by the start's
+//! own best where the run did that), or from its start to its target, as the buffer held it
+//! when the episode came in (the actor drew it a little
 //! earlier; the two differ only where a better trajectory arrived in between). The last
 //! index it reached, u, is where it left; what the agent did there, against what the
 //! demonstration did, is the question a stalled imitation asks first.
 
-use crate::buffer::{StoredPrefix, TrajectoryBuffer};
+use crate::buffer::TrajectoryBuffer;
 use crate::persist::{self, PersistError};
+use crate::sampling::{Demonstration, led_from_own_start};
 use experiment::cli::ConfigArgs;
+use experiment::config::{ExperimentConfig, UncoveredStartDemo};
 use experiment::follow::{DemoFollower, FollowRules};
 use protocol::{Action, DemoMode, Embedding, Episode};
 use serde::Serialize;
@@ -27,6 +30,8 @@ pub struct Departure {
     /// Whether the demonstration was the best trajectory from the episode's own start (else
     /// the target's entry, from whichever start reached it best).
     pub own_start: bool,
+    /// Whether the start's own best led onto the entry's (`sampling::led_from_own_start`).
+    pub led: bool,
     /// |g|: the demonstration's last index.
     pub demo_last: usize,
     /// u at the episode's end: the last demonstration index it reached (`None`: never on it).
@@ -79,16 +84,37 @@ pub struct Window {
     pub before_steps: Option<u64>,
 }
 
+/// How the run gave and followed its demonstrations.
+#[derive(Debug, Clone, Copy)]
+pub struct Replay {
+    /// Eq. 1's rules.
+    pub rules: FollowRules,
+    /// The envs of each actor whose segments go to the learner.
+    pub trained_envs: usize,
+    /// What a start without a trajectory of its own was given (`buffer.uncovered_start_demo`).
+    pub uncovered_start_demo: UncoveredStartDemo,
+}
+
+impl Replay {
+    /// As an experiment's config sets it.
+    pub fn of(config: &ExperimentConfig) -> Self {
+        Self {
+            rules: FollowRules::of(&config.dtsil),
+            trained_envs: config.actors.trained_envs(),
+            uncovered_start_demo: config.buffer.uncovered_start_demo,
+        }
+    }
+}
+
 /// The window's imitation episodes of the log in `data_dir` (oldest first), each followed
-/// along its demonstration with `rules`.
+/// along its demonstration as `replay` says.
 pub fn last_departures(
     data_dir: &Path,
-    rules: FollowRules,
-    trained_envs: usize,
+    replay: Replay,
     window: Window,
 ) -> Result<(Vec<Departure>, LogCounts), PersistError> {
     last_in_log(data_dir, window, |buffer, episode| {
-        follow(buffer, episode, rules, trained_envs)
+        follow(buffer, episode, replay)
     })
 }
 
@@ -107,12 +133,11 @@ pub struct FollowedEpisode {
 /// As [`last_departures`], with each episode and its demonstration.
 pub fn last_followed(
     data_dir: &Path,
-    rules: FollowRules,
-    trained_envs: usize,
+    replay: Replay,
     window: Window,
 ) -> Result<(Vec<FollowedEpisode>, LogCounts), PersistError> {
     last_in_log(data_dir, window, |buffer, episode| {
-        follow_kept(buffer, episode, rules, trained_envs)
+        follow_kept(buffer, episode, replay)
     })
 }
 
@@ -158,15 +183,14 @@ fn last_in_log<T>(
 pub fn follow_kept(
     buffer: &TrajectoryBuffer,
     episode: &Episode,
-    rules: FollowRules,
-    trained_envs: usize,
+    replay: Replay,
 ) -> Option<FollowedEpisode> {
-    let departure = follow(buffer, episode, rules, trained_envs)?;
-    let demo = demonstration_of(buffer, episode)?;
+    let departure = follow(buffer, episode, replay)?;
+    let demo = demonstration_of(buffer, episode, replay.uncovered_start_demo)?;
     Some(FollowedEpisode {
         departure,
-        demo: buffer.prefix_embeddings(&demo),
-        demo_actions: buffer.prefix(&demo).1.iter().map(|s| s.action).collect(),
+        demo: demo.embeddings(buffer),
+        demo_actions: demo.path(buffer).1.iter().map(|s| s.action).collect(),
         episode: episode.clone(),
     })
 }
@@ -174,27 +198,39 @@ pub fn follow_kept(
 /// The demonstration an imitation episode was given, as the buffer holds it: the best
 /// trajectory from the episode's start where that ends at the episode's target (Alg. 3
 /// gives it to an agent from there, `sampling::imitation_trajectory`), else the target's
-/// entry; `None` where the buffer has no entry for the target.
-pub fn demonstration_of(buffer: &TrajectoryBuffer, episode: &Episode) -> Option<StoredPrefix> {
+/// entry, led onto by the start's own best where the run did that
+/// (`sampling::led_from_own_start`); `None` where the buffer has no entry for the target.
+pub fn demonstration_of(
+    buffer: &TrajectoryBuffer,
+    episode: &Episode,
+    uncovered_start_demo: UncoveredStartDemo,
+) -> Option<Demonstration> {
     let target = episode.header.demo_target?;
     let entry = buffer.entry_index(&target)?;
-    let own = buffer
-        .best_from_start(&episode.start)
-        .filter(|own| buffer.prefix(own).1.last().map(|s| s.embedding) == Some(target));
-    Some(own.unwrap_or_else(|| buffer.entries()[entry].trajectory()))
+    let own = buffer.best_from_start(&episode.start);
+    let own_to_target =
+        own.filter(|own| buffer.prefix(own).1.last().map(|s| s.embedding) == Some(target));
+    let trajectory = own_to_target.unwrap_or_else(|| buffer.entries()[entry].trajectory());
+    let lead = (own_to_target.is_none()
+        && uncovered_start_demo == UncoveredStartDemo::LedFromOwnStart)
+        .then_some(own)
+        .flatten()
+        .and_then(|own| led_from_own_start(buffer, &own, &trajectory));
+    Some(Demonstration {
+        mode: DemoMode::Imitate,
+        trajectory,
+        lead,
+    })
 }
 
 /// Follows `episode` along its demonstration ([`demonstration_of`]).
-pub fn follow(
-    buffer: &TrajectoryBuffer,
-    episode: &Episode,
-    rules: FollowRules,
-    trained_envs: usize,
-) -> Option<Departure> {
-    let trajectory = demonstration_of(buffer, episode)?;
-    let own_start = buffer.best_from_start(&episode.start) == Some(trajectory);
-    let demo = buffer.prefix_embeddings(&trajectory);
-    let (_, demo_steps) = buffer.prefix(&trajectory);
+pub fn follow(buffer: &TrajectoryBuffer, episode: &Episode, replay: Replay) -> Option<Departure> {
+    let rules = replay.rules;
+    let trajectory = demonstration_of(buffer, episode, replay.uncovered_start_demo)?;
+    let own_start = trajectory.lead.is_none()
+        && buffer.best_from_start(&episode.start) == Some(trajectory.trajectory);
+    let demo = trajectory.embeddings(buffer);
+    let (_, demo_steps) = trajectory.path(buffer);
     let demo_last = demo.len().saturating_sub(1);
     let mut follower = DemoFollower::new(demo, &episode.start, rules);
     let mut reached_at_step = None;
@@ -234,8 +270,9 @@ pub fn follow(
         actor: episode.header.actor,
         env: episode.header.env,
         episode: episode.header.episode,
-        trained: (episode.header.env as usize) < trained_envs,
+        trained: (episode.header.env as usize) < replay.trained_envs,
         own_start,
+        led: trajectory.lead.is_some(),
         demo_last,
         reached,
         reached_at_step,
@@ -297,9 +334,11 @@ pub struct Departures {
     /// start theirs with `dtsil.sl_starts = "chunks"`), and those with one that did not.
     pub chunks_aligned: GroupMeans,
     pub chunk_misaligned: GroupMeans,
-    /// The episodes whose demonstration led from their own start, and the others.
+    /// The episodes whose demonstration led from their own start, the others, and those of
+    /// the others led onto it by their start's own best.
     pub own_start: GroupMeans,
     pub entry_start: GroupMeans,
+    pub led: GroupMeans,
     pub stalls: Vec<Stall>,
 }
 
@@ -349,6 +388,7 @@ pub fn summarize(departures: &[Departure]) -> Departures {
         chunk_misaligned: group_means(departures.iter().filter(|d| d.misaligned_chunks > 0)),
         own_start: group_means(departures.iter().filter(|d| d.own_start)),
         entry_start: group_means(departures.iter().filter(|d| !d.own_start)),
+        led: group_means(departures.iter().filter(|d| d.led)),
         stalls,
     }
 }
@@ -414,6 +454,7 @@ pub fn text(summary: &Departures, counts: &LogCounts, rows: usize) -> String {
         ("a chunk off them", &summary.chunk_misaligned),
         ("the demonstration from their own start", &summary.own_start),
         ("from another start", &summary.entry_start),
+        ("  led onto it by their own start's best", &summary.led),
     ] {
         let _ = writeln!(
             out,
@@ -510,6 +551,15 @@ mod tests {
         restart_on_return: false,
     };
 
+    /// The test's rules, with `trained_envs` trained envs and the paper's demonstrations.
+    fn replay(trained_envs: usize) -> Replay {
+        Replay {
+            rules: RULES,
+            trained_envs,
+            uncovered_start_demo: UncoveredStartDemo::Entry,
+        }
+    }
+
     /// An imitation episode of env `env` to the demonstration ending at 5, from 0 through
     /// `positions`, each step taking `action`.
     fn imitation(env: u32, positions: &[i32], action: u32) -> Episode {
@@ -541,7 +591,7 @@ mod tests {
     fn an_episode_that_turns_off_at_3_left_there_doing_what_the_demo_did_not() {
         let b = buffer();
         let ep = imitation(0, &[1, 2, 3, 7, 7], 2);
-        let d = follow(&b, &ep, RULES, 1).unwrap();
+        let d = follow(&b, &ep, replay(1)).unwrap();
         assert_eq!(d.reached, Some(3));
         assert_eq!(d.reached_at_step, Some(2));
         assert_eq!(d.demo_last, 5);
@@ -553,9 +603,36 @@ mod tests {
         assert_eq!(d.agent_next, Some(emb(&[7])));
         // The actor's header says 0 here (the test did not set it): no agreement.
         assert!(!d.header_agrees);
-        let completed = follow(&b, &imitation(1, &[2, 4, 5], 0), RULES, 1).unwrap();
+        let completed = follow(&b, &imitation(1, &[2, 4, 5], 0), replay(1)).unwrap();
         assert!(completed.completed && !completed.trained);
         assert_eq!((completed.reached, completed.agent_action), (Some(5), None));
+    }
+
+    #[test]
+    fn an_episode_led_onto_the_entrys_trajectory_is_followed_along_its_lead() {
+        let mut b = buffer();
+        // Start 7's best (return 2) passes 3, on the trajectory to 5.
+        b.update(&episode(7, &[(3, 0.0), (8, 2.0)]));
+        let mut from_7 = imitation(0, &[3, 4, 5], 0);
+        from_7.start = emb(&[7]);
+        let led = Replay {
+            uncovered_start_demo: UncoveredStartDemo::LedFromOwnStart,
+            ..replay(1)
+        };
+        let d = follow(&b, &from_7, led).unwrap();
+        assert_eq!(
+            (d.demo_last, d.completed, d.led, d.own_start),
+            (3, true, true, false)
+        );
+        let demo = demonstration_of(&b, &from_7, led.uncovered_start_demo).unwrap();
+        assert_eq!(
+            demo.embeddings(&b),
+            vec![emb(&[7]), emb(&[3]), emb(&[4]), emb(&[5])]
+        );
+        // The paper's rule replays the entry's trajectory from 0 for it.
+        let d = follow(&b, &from_7, replay(1)).unwrap();
+        assert_eq!((d.demo_last, d.led), (5, false));
+        assert_eq!(summarize(&[d]).led.episodes, 0);
     }
 
     #[test]
@@ -563,18 +640,18 @@ mod tests {
         let mut b = buffer();
         // From start 6 one step reaches 5: Alg. 2's trajectory to 5 is that one now.
         b.update(&episode(6, &[(5, 1.0)]));
-        let from_0 = follow(&b, &imitation(0, &[1, 2], 0), RULES, 1).unwrap();
+        let from_0 = follow(&b, &imitation(0, &[1, 2], 0), replay(1)).unwrap();
         assert_eq!((from_0.demo_last, from_0.reached), (5, Some(2)));
         let mut from_6 = imitation(0, &[5], 0);
         from_6.start = emb(&[6]);
-        let d = follow(&b, &from_6, RULES, 1).unwrap();
+        let d = follow(&b, &from_6, replay(1)).unwrap();
         assert_eq!((d.demo_last, d.completed, d.own_start), (1, true, true));
         assert!(from_0.own_start);
         // A start whose best trajectory ends elsewhere follows the target's entry.
         b.update(&episode(8, &[(9, 4.0)]));
         let mut from_8 = imitation(0, &[5], 0);
         from_8.start = emb(&[8]);
-        let d = follow(&b, &from_8, RULES, 1).unwrap();
+        let d = follow(&b, &from_8, replay(1)).unwrap();
         assert_eq!((d.demo_last, d.own_start), (1, false));
         let summary = summarize(&[from_0, d]);
         assert_eq!(
@@ -583,7 +660,7 @@ mod tests {
         );
         assert_eq!(summary.entry_start.completed, 1);
         assert_eq!(
-            demonstration_of(&b, &from_8),
+            demonstration_of(&b, &from_8, UncoveredStartDemo::Entry).map(|d| d.trajectory),
             Some(b.entries()[b.entry_index(&emb(&[5])).unwrap()].trajectory())
         );
     }
@@ -599,10 +676,10 @@ mod tests {
             imitation(0, &[1, 2, 4, 5], 0),
         ]
         .iter()
-        .map(|ep| follow(&b, ep, RULES, 1).unwrap())
+        .map(|ep| follow(&b, ep, replay(1)).unwrap())
         .collect();
         // An episode that ends where it reached u: "end".
-        followed.push(follow(&b, &imitation(1, &[1, 2, 3], 0), RULES, 1).unwrap());
+        followed.push(follow(&b, &imitation(1, &[1, 2, 3], 0), replay(1)).unwrap());
         let s = summarize(&followed);
         assert_eq!((s.episodes, s.completed), (6, 1));
         assert_eq!(s.trained.episodes, 3);
@@ -634,7 +711,7 @@ mod tests {
         let to_20 = |positions: &[i32]| {
             let mut ep = imitation(0, positions, 0);
             ep.header.demo_target = Some(emb(&[20]));
-            follow(&b, &ep, RULES, 1).unwrap()
+            follow(&b, &ep, replay(1)).unwrap()
         };
         let every: Vec<i32> = (1..=20).collect();
         let d = to_20(&every);
@@ -660,7 +737,7 @@ mod tests {
         let mut from_3 = imitation(0, &[4, 5], 0);
         from_3.start = emb(&[3]);
         from_3.header.demo_target = Some(emb(&[20]));
-        let d = follow(&b, &from_3, RULES, 1).unwrap();
+        let d = follow(&b, &from_3, replay(1)).unwrap();
         assert_eq!((d.chunks, d.misaligned_chunks), (1, 1));
         assert_eq!(d.first_misaligned_at, Some(3));
     }
@@ -688,7 +765,7 @@ mod tests {
             last: 10,
             before_steps: None,
         };
-        let (followed, counts) = last_departures(&dir, RULES, 1, all).unwrap();
+        let (followed, counts) = last_departures(&dir, replay(1), all).unwrap();
         assert_eq!(
             (counts.episodes, counts.imitation, counts.without_demo),
             (3, 2, 1)
@@ -702,7 +779,7 @@ mod tests {
             before_steps: Some(6),
             ..all
         };
-        let (followed, counts) = last_departures(&dir, RULES, 1, early).unwrap();
+        let (followed, counts) = last_departures(&dir, replay(1), early).unwrap();
         assert_eq!((counts.episodes, followed.len()), (2, 0));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -2,9 +2,11 @@
 //! Appendix I's schedule), and the trajectory windows for Eq. 3's supervised loss.
 
 use crate::buffer::{StoredPrefix, TrajectoryBuffer};
-use experiment::config::{BufferConfig, SwitchRule};
-use protocol::{Demo, DemoMode, Embedding, SitOut, SlWindow};
+use experiment::config::{BufferConfig, SwitchRule, UncoveredStartDemo};
+use protocol::{Demo, DemoMode, Embedding, FrameSequence, SitOut, SlWindow, Step};
 use rand::{Rng, RngExt};
+use std::collections::HashMap;
+use std::ops::Range;
 
 /// The probability that the next demonstration is an imitation one.
 pub fn imitation_probability(buffer: &TrajectoryBuffer, config: &BufferConfig) -> f64 {
@@ -76,6 +78,103 @@ pub fn imitation_trajectory(
         .unwrap_or(drawn)
 }
 
+/// Where a start's own trajectory leads onto a held one
+/// ([`UncoveredStartDemo::LedFromOwnStart`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lead {
+    /// The start's own best trajectory.
+    pub own: StoredPrefix,
+    /// Its steps before the first of its states the held trajectory visits.
+    pub steps: usize,
+    /// The held trajectory's index of that state (its first visit there).
+    pub joins_at: usize,
+}
+
+/// The lead of the start's `own` trajectory onto `route`: up to the first of its states
+/// that `route` visits; `None` where they share no state.
+pub fn led_from_own_start(
+    buffer: &TrajectoryBuffer,
+    own: &StoredPrefix,
+    route: &StoredPrefix,
+) -> Option<Lead> {
+    let route_embeddings = buffer.prefix_embeddings(route);
+    let mut on_route = HashMap::with_capacity(route_embeddings.len());
+    // In reverse, so that a state the route visits twice maps to its first visit.
+    for (k, e) in route_embeddings.iter().enumerate().rev() {
+        on_route.insert(*e, k);
+    }
+    buffer
+        .prefix_embeddings(own)
+        .iter()
+        .enumerate()
+        .find_map(|(t, e)| on_route.get(e).map(|&k| (t, k)))
+        .map(|(steps, joins_at)| Lead {
+            own: *own,
+            steps,
+            joins_at,
+        })
+}
+
+/// A demonstration as the buffer holds it: the trajectory Alg. 3 gave, led onto by the
+/// start's own steps where [`UncoveredStartDemo::LedFromOwnStart`] says so.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Demonstration {
+    pub mode: DemoMode,
+    pub trajectory: StoredPrefix,
+    pub lead: Option<Lead>,
+}
+
+impl Demonstration {
+    /// The held trajectories it is made of, each with the range of its steps it takes.
+    fn pieces(&self) -> Vec<(StoredPrefix, Range<usize>)> {
+        let all = |t: &StoredPrefix| 0..t.length as usize;
+        match self.lead {
+            None => vec![(self.trajectory, all(&self.trajectory))],
+            Some(lead) => vec![
+                (lead.own, 0..lead.steps),
+                (self.trajectory, lead.joins_at..all(&self.trajectory).end),
+            ],
+        }
+    }
+
+    /// e_0 and the steps from it.
+    pub fn path(&self, buffer: &TrajectoryBuffer) -> (Embedding, Vec<Step>) {
+        let first = self.lead.map_or(self.trajectory, |lead| lead.own);
+        let steps = self
+            .pieces()
+            .into_iter()
+            .flat_map(|(t, range)| buffer.prefix(&t).1[range].iter().copied())
+            .collect();
+        (buffer.prefix(&first).0, steps)
+    }
+
+    /// e_0 … e_|g|.
+    pub fn embeddings(&self, buffer: &TrajectoryBuffer) -> Vec<Embedding> {
+        let (start, steps) = self.path(buffer);
+        std::iter::once(start)
+            .chain(steps.iter().map(|s| s.embedding))
+            .collect()
+    }
+
+    /// o_t before steps `range` of the path, where they all come from one held episode that
+    /// kept its frames.
+    fn frames(&self, buffer: &TrajectoryBuffer, range: Range<usize>) -> Option<FrameSequence> {
+        let mut offset = 0;
+        for (t, piece) in self.pieces() {
+            let len = piece.len();
+            if range.start >= offset && range.end <= offset + len {
+                let from = piece.start + range.start - offset;
+                return buffer
+                    .prefix_frames(&t)?
+                    .window(from..from + range.len())
+                    .ok();
+            }
+            offset += len;
+        }
+        None
+    }
+}
+
 /// A start drawn as the env draws them: e_0 with probability N(e_0) / episodes, among the
 /// starts whose episodes took a step (`None` for the rest).
 fn draw_start(buffer: &TrajectoryBuffer, rng: &mut impl Rng) -> Option<Embedding> {
@@ -118,15 +217,15 @@ pub fn sample_demo(
     sit_out: SitOut,
     rng: &mut impl Rng,
 ) -> DemoDraw {
-    let Some((mode, trajectory)) = sample_trajectory(buffer, config, rng, |_| start.copied())
-    else {
+    let Some(demo) = sample_trajectory(buffer, config, rng, |_| start.copied()) else {
         return DemoDraw::Empty;
     };
-    let sits_out = mode == DemoMode::Imitate
+    let sits_out = demo.mode == DemoMode::Imitate
         && match sit_out {
             SitOut::Nothing => false,
             SitOut::OwnStartImitation => {
-                start.is_some_and(|start| buffer.prefix(&trajectory).0 == *start)
+                demo.lead.is_none()
+                    && start.is_some_and(|start| buffer.prefix(&demo.trajectory).0 == *start)
             }
             SitOut::Imitation => true,
         };
@@ -134,43 +233,47 @@ pub fn sample_demo(
         return DemoDraw::SitOut;
     }
     DemoDraw::Drawn(Demo {
-        mode,
-        embeddings: buffer.prefix_embeddings(&trajectory),
-        ret: trajectory.ret,
+        mode: demo.mode,
+        embeddings: demo.embeddings(buffer),
+        ret: demo.trajectory.ret,
     })
 }
 
-/// Alg. 3's draw, and the trajectory it gives an episode from `start` (asked for only in
-/// imitation, where it matters).
+/// Alg. 3's draw, and the demonstration it gives an episode from `start` (asked for only
+/// in imitation, where it matters).
 fn sample_trajectory<R: Rng>(
     buffer: &TrajectoryBuffer,
     config: &BufferConfig,
     rng: &mut R,
     start: impl FnOnce(&mut R) -> Option<Embedding>,
-) -> Option<(DemoMode, StoredPrefix)> {
+) -> Option<Demonstration> {
     if buffer.is_empty() {
         return None;
     }
     let mode = draw_mode(buffer, config, rng);
-    trajectory_for(mode, buffer, config, rng, start).map(|trajectory| (mode, trajectory))
-}
-
-/// The entry Alg. 3 draws in `mode`, and the trajectory it gives an episode from `start`.
-fn trajectory_for<R: Rng>(
-    mode: DemoMode,
-    buffer: &TrajectoryBuffer,
-    config: &BufferConfig,
-    rng: &mut R,
-    start: impl FnOnce(&mut R) -> Option<Embedding>,
-) -> Option<StoredPrefix> {
-    Some(match mode {
+    let (trajectory, lead) = match mode {
         DemoMode::Imitate => {
             let floor =
                 (config.switch == SwitchRule::Threshold).then_some(config.satisfactory_return);
             let i = sample_imitation(buffer, config.top_fraction, floor, rng)?;
-            imitation_trajectory(buffer, i, start(rng).as_ref())
+            let start = start(rng);
+            let trajectory = imitation_trajectory(buffer, i, start.as_ref());
+            let lead = (config.uncovered_start_demo == UncoveredStartDemo::LedFromOwnStart)
+                .then(|| start.and_then(|start| buffer.best_from_start(&start)))
+                .flatten()
+                .filter(|own| *own != trajectory)
+                .and_then(|own| led_from_own_start(buffer, &own, &trajectory));
+            (trajectory, lead)
         }
-        _ => buffer.entries()[sample_exploration(buffer, rng)?].trajectory(),
+        _ => (
+            buffer.entries()[sample_exploration(buffer, rng)?].trajectory(),
+            None,
+        ),
+    };
+    Some(Demonstration {
+        mode,
+        trajectory,
+        lead,
     })
 }
 
@@ -211,12 +314,11 @@ pub fn sl_batch(
     let mut out = Vec::with_capacity(batch);
     let mut frame_bytes = 0usize;
     for _ in 0..batch {
-        let Some((_, trajectory)) =
-            sample_trajectory(buffer, config, rng, |rng| draw_start(buffer, rng))
+        let Some(demo) = sample_trajectory(buffer, config, rng, |rng| draw_start(buffer, rng))
         else {
             break;
         };
-        let (start, steps) = buffer.prefix(&trajectory);
+        let (start, steps) = demo.path(buffer);
         let len = steps.len();
         let s = align * rng.random_range(0..=(len - 1) / align);
         let w = window.min(len - s);
@@ -234,11 +336,11 @@ pub fn sl_batch(
             embeddings: (s..=end).map(embedding_at).collect(),
             actions: steps[s..s + w].iter().map(|st| st.action).collect(),
             // Checked when the episode was taken, so they unpack; past the answer's
-            // bound the windows go without (the learner leaves them out).
-            frames: buffer
-                .prefix_frames(&trajectory)
-                .filter(|_| frame_bytes < MAX_SL_FRAME_BYTES)
-                .and_then(|f| f.window(s..s + w).ok())
+            // bound, or across a lead's junction, the windows go without (the learner
+            // leaves them out).
+            frames: (frame_bytes < MAX_SL_FRAME_BYTES)
+                .then(|| demo.frames(buffer, s..s + w))
+                .flatten()
                 .inspect(|f| frame_bytes += f.bytes.len())
                 .unwrap_or_default(),
         });
@@ -446,6 +548,89 @@ mod tests {
         .unwrap();
         let entry = b.entry_index(&explore.target()).unwrap();
         assert_eq!(explore.embeddings, b.trajectory_embeddings(entry));
+    }
+
+    #[test]
+    fn a_start_without_a_trajectory_of_its_own_is_led_onto_the_entrys_by_its_own() {
+        let mut b = buffer_with_two_ways_to_five();
+        // Start 6's best (return 1) passes 7, where the entry's trajectory (7, 9) begins.
+        b.update(&episode(6, &[(7, 0.0), (3, 1.0)]));
+        let demo_from = |config: &BufferConfig, start: i32, sit_out| {
+            let mut rng = ChaCha8Rng::seed_from_u64(8);
+            let demo = sample_demo(&b, config, Some(&emb(&[start])), sit_out, &mut rng)
+                .drawn()
+                .unwrap();
+            assert_eq!((demo.mode, demo.ret), (DemoMode::Imitate, 5.0));
+            let path: Vec<i32> = demo.embeddings.iter().map(|e| e.values()[0]).collect();
+            path
+        };
+        // The default.
+        let led = satisfied_at(5.0);
+        assert_eq!(
+            led.uncovered_start_demo,
+            UncoveredStartDemo::LedFromOwnStart
+        );
+        let entry = BufferConfig {
+            uncovered_start_demo: UncoveredStartDemo::Entry,
+            ..satisfied_at(5.0)
+        };
+        assert_eq!(demo_from(&led, 6, SitOut::Nothing), vec![6, 7, 9]);
+        // An env that sits out its own start's imitation acts it: it is not that start's best.
+        assert_eq!(demo_from(&led, 6, SitOut::OwnStartImitation), vec![6, 7, 9]);
+        // Start 4's best (4, 1) shares no state with (7, 9): the entry's, as without a lead.
+        assert_eq!(demo_from(&led, 4, SitOut::Nothing), vec![7, 9]);
+        // A start with its own 5 keeps its own.
+        assert_eq!(demo_from(&led, 0, SitOut::Nothing), vec![0, 1, 2, 9]);
+        // The paper's rule: the entry's.
+        assert_eq!(demo_from(&entry, 6, SitOut::Nothing), vec![7, 9]);
+        // SL teaches the lead too: windows from start 6 begin on its own step to 7.
+        let shape = WindowShape {
+            window: 8,
+            lookahead: 0,
+            align: 1,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let windows = sl_batch(&b, &led, 600, shape, &mut rng);
+        let from_six: Vec<_> = windows
+            .iter()
+            .filter(|w| w.embeddings[0] == emb(&[6]))
+            .collect();
+        // Start 6 in 1 of 6 episodes, and half its windows start at its step 0.
+        assert!(from_six.len() > 25, "{} of 600", from_six.len());
+        for w in from_six {
+            assert_eq!(w.embeddings, vec![emb(&[6]), emb(&[7]), emb(&[9])]);
+            assert_eq!(w.trajectory_len, 2);
+        }
+        let unled = sl_batch(&b, &entry, 600, shape, &mut rng);
+        assert!(unled.iter().all(|w| w.embeddings[0] != emb(&[6])));
+    }
+
+    #[test]
+    fn a_lead_joins_the_route_at_its_first_shared_state_and_its_first_visit_there() {
+        let mut b = TrajectoryBuffer::new();
+        // The route visits 5 twice (steps 1 and 3); the own trajectory reaches 6, then 5.
+        b.update(&episode(
+            0,
+            &[(5, 0.0), (4, 0.0), (5, 0.0), (6, 0.0), (9, 9.0)],
+        ));
+        b.update(&episode(1, &[(2, 0.0), (6, 0.0), (5, 1.0)]));
+        let route = b.best_from_start(&emb(&[0])).unwrap();
+        let own = b.best_from_start(&emb(&[1])).unwrap();
+        let lead = led_from_own_start(&b, &own, &route).unwrap();
+        assert_eq!((lead.steps, lead.joins_at), (2, 4));
+        let demo = Demonstration {
+            mode: DemoMode::Imitate,
+            trajectory: route,
+            lead: Some(lead),
+        };
+        let path: Vec<i32> = demo.embeddings(&b).iter().map(|e| e.values()[0]).collect();
+        assert_eq!(path, vec![1, 2, 6, 9]);
+        let (_, steps) = demo.path(&b);
+        assert_eq!(steps.iter().map(|s| s.reward).sum::<f32>(), 9.0);
+        // No shared state, no lead.
+        b.update(&episode(3, &[(8, 1.0)]));
+        let apart = b.best_from_start(&emb(&[3])).unwrap();
+        assert_eq!(led_from_own_start(&b, &apart, &route), None);
     }
 
     #[test]

@@ -513,6 +513,20 @@ pub enum SwitchRule {
     Steps,
 }
 
+/// What an imitation episode follows from a start none of whose episodes has returned as
+/// much as the entry Alg. 3 drew.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UncoveredStartDemo {
+    /// The drawn entry's trajectory, from whichever start reached it best (Alg. 2).
+    Entry,
+    /// The start's own best trajectory up to the first of its states on the entry's
+    /// trajectory, then the entry's from there (the entry's alone where they share no
+    /// state): the agent begins on a route it has walked, where the entry's may begin out
+    /// of its reach (docs/results.md, "Starts without a trajectory of their own").
+    LedFromOwnStart,
+}
+
 /// The trajectory buffer and its service.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -524,6 +538,9 @@ pub struct BufferConfig {
     pub total_steps: u64,
     /// Fraction of entries imitation samples from (Appendix E: the top 1%).
     pub top_fraction: f64,
+    /// What imitation gives a start without a trajectory of its own as good as the drawn
+    /// entry's (default: led onto the entry's by its own best).
+    pub uncovered_start_demo: UncoveredStartDemo,
     /// Longest time between two fsyncs of the episode log, in milliseconds.
     pub fsync_interval_ms: u64,
     /// Time between two snapshots, in seconds.
@@ -537,6 +554,7 @@ impl Default for BufferConfig {
             satisfactory_return: 8.0,
             total_steps: 3_000_000,
             top_fraction: 0.01,
+            uncovered_start_demo: UncoveredStartDemo::LedFromOwnStart,
             fsync_interval_ms: 20,
             snapshot_interval_s: 60,
         }

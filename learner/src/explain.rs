@@ -467,7 +467,8 @@ pub fn text(summary: &Summary, agreement: Option<&DemoAgreement>, rows: usize) -
 mod tests {
     use super::*;
     use buffer_service::buffer::TrajectoryBuffer;
-    use buffer_service::departures::follow_kept;
+    use buffer_service::departures::{Replay, follow_kept};
+    use experiment::config::UncoveredStartDemo;
     use experiment::follow::{AfterDemo, DemoMatch, RewardShaping};
     use policy::{Inference, PpoHyper};
     use protocol::{DemoMode, Episode, EpisodeHeader, Step};
@@ -525,7 +526,16 @@ mod tests {
     ) -> FollowedEpisode {
         let mut ep = episode(demo[0], path, 1);
         ep.header.demo_target = demo.last().copied();
-        follow_kept(buffer, &ep, RULES, 1).unwrap()
+        follow_kept(
+            buffer,
+            &ep,
+            Replay {
+                rules: RULES,
+                trained_envs: 1,
+                uncovered_start_demo: UncoveredStartDemo::Entry,
+            },
+        )
+        .unwrap()
     }
 
     /// The actor's own computation: the inference network stepped along the episode, the

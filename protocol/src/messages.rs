@@ -56,9 +56,10 @@ pub enum SitOut {
     /// It imitates as the trained envs do.
     #[default]
     Nothing,
-    /// A draw whose demonstration leads from the env's own start: that start has its
-    /// trajectory already, so the env acts only the imitation episodes from the starts
-    /// that have none yet, where one that completes the demonstration gives them one.
+    /// A draw whose demonstration is the best trajectory of the env's own start: that
+    /// start has its trajectory already, so the env acts only the imitation episodes from
+    /// the starts that have none yet, where one that completes the demonstration gives
+    /// them one.
     OwnStartImitation,
     /// Every imitation draw.
     Imitation,

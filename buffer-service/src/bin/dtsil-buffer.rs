@@ -145,11 +145,9 @@ fn run_command(command: Command) -> Result<(), Box<dyn Error>> {
         }
         Command::Follow(args) => {
             let config = args.config.load()?;
-            let rules = experiment::follow::FollowRules::of(&config.dtsil);
             let (followed, counts) = departures::last_departures(
                 &args.data_dir,
-                rules,
-                config.actors.trained_envs(),
+                departures::Replay::of(&config),
                 args.window(),
             )?;
             let summary = departures::summarize(&followed);

@@ -50,8 +50,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     let rules = FollowRules::of(&config.dtsil);
     let (followed, _) = departures::last_followed(
         &args.data_dir,
-        rules,
-        config.actors.trained_envs(),
+        departures::Replay::of(&config),
         args.window(),
     )
     .map_err(|e| e.to_string())?;
