@@ -3,10 +3,10 @@
 //! episode is followed, step by step and by Eq. 1's rules ([`DemoFollower`]), along the
 //! demonstration it was given: the best trajectory to its target (led onto by the start's
 //! own best where the run did that), or from its start to its target, as the buffer held it
-//! when the episode came in (the actor drew it a little
-//! earlier; the two differ only where a better trajectory arrived in between). The last
-//! index it reached, u, is where it left; what the agent did there, against what the
-//! demonstration did, is the question a stalled imitation asks first.
+//! when the episode came in (the actor drew it a little earlier; the two differ only where a
+//! better trajectory arrived in between). The last index it reached, u, is where it left;
+//! what the agent did there, against what the demonstration did, is the question a stalled
+//! imitation asks first.
 
 use crate::buffer::TrajectoryBuffer;
 use crate::persist::{self, PersistError};
