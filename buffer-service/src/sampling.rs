@@ -91,7 +91,8 @@ pub struct Lead {
 }
 
 /// The lead of the start's `own` trajectory onto `route`: up to the first of its states
-/// that `route` visits; `None` where they share no state.
+/// that `route` visits before its end; `None` where they share no such state (a lead onto
+/// the route's last state would leave nothing of it to follow).
 pub fn led_from_own_start(
     buffer: &TrajectoryBuffer,
     own: &StoredPrefix,
@@ -100,7 +101,8 @@ pub fn led_from_own_start(
     let route_embeddings = buffer.prefix_embeddings(route);
     let mut on_route = HashMap::with_capacity(route_embeddings.len());
     // In reverse, so that a state the route visits twice maps to its first visit.
-    for (k, e) in route_embeddings.iter().enumerate().rev() {
+    let before_end = route_embeddings.len().saturating_sub(1);
+    for (k, e) in route_embeddings[..before_end].iter().enumerate().rev() {
         on_route.insert(*e, k);
     }
     buffer
@@ -627,6 +629,10 @@ mod tests {
         assert_eq!(path, vec![1, 2, 6, 9]);
         let (_, steps) = demo.path(&b);
         assert_eq!(steps.iter().map(|s| s.reward).sum::<f32>(), 9.0);
+        // A start on the route's last state: nothing of the route to follow, no lead.
+        b.update(&episode(9, &[(8, 2.0)]));
+        let at_end = b.best_from_start(&emb(&[9])).unwrap();
+        assert_eq!(led_from_own_start(&b, &at_end, &route), None);
         // No shared state, no lead.
         b.update(&episode(3, &[(8, 1.0)]));
         let apart = b.best_from_start(&emb(&[3])).unwrap();
