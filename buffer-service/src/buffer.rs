@@ -35,6 +35,13 @@ pub struct RecentMeans {
     pub imitation_success: f64,
 }
 
+/// e_0 … e_|τ| of the path that starts at `start` and takes `steps`.
+pub fn path_embeddings(start: Embedding, steps: &[Step]) -> Vec<Embedding> {
+    std::iter::once(start)
+        .chain(steps.iter().map(|s| s.embedding))
+        .collect()
+}
+
 /// Alg. 3's exploration weight of an entry visited n times.
 fn exploration_weight(n: u64) -> f64 {
     1.0 / (n as f64).sqrt()
@@ -243,9 +250,7 @@ impl TrajectoryBuffer {
     /// e_0 … e_|τ| of a held trajectory.
     pub fn prefix_embeddings(&self, prefix: &StoredPrefix) -> Vec<Embedding> {
         let (start, steps) = self.prefix(prefix);
-        std::iter::once(start)
-            .chain(steps.iter().map(|s| s.embedding))
-            .collect()
+        path_embeddings(start, steps)
     }
 
     /// e_0 … e_|τ| of entry `i`'s trajectory.

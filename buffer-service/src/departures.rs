@@ -9,8 +9,9 @@
 //! imitation asks first.
 
 use crate::buffer::TrajectoryBuffer;
+use crate::buffer::path_embeddings;
 use crate::persist::{self, PersistError};
-use crate::sampling::{Demonstration, led_from_own_start};
+use crate::sampling::{Demonstration, lead_onto};
 use experiment::cli::ConfigArgs;
 use experiment::config::{ExperimentConfig, UncoveredStartDemo};
 use experiment::follow::{DemoFollower, FollowRules};
@@ -186,11 +187,12 @@ pub fn follow_kept(
     replay: Replay,
 ) -> Option<FollowedEpisode> {
     let departure = follow(buffer, episode, replay)?;
-    let demo = demonstration_of(buffer, episode, replay.uncovered_start_demo)?;
+    let (start, steps) =
+        demonstration_of(buffer, episode, replay.uncovered_start_demo)?.path(buffer);
     Some(FollowedEpisode {
         departure,
-        demo: demo.embeddings(buffer),
-        demo_actions: demo.path(buffer).1.iter().map(|s| s.action).collect(),
+        demo: path_embeddings(start, &steps),
+        demo_actions: steps.iter().map(|s| s.action).collect(),
         episode: episode.clone(),
     })
 }
@@ -207,15 +209,16 @@ pub fn demonstration_of(
 ) -> Option<Demonstration> {
     let target = episode.header.demo_target?;
     let entry = buffer.entry_index(&target)?;
-    let own = buffer.best_from_start(&episode.start);
-    let own_to_target =
-        own.filter(|own| buffer.prefix(own).1.last().map(|s| s.embedding) == Some(target));
-    let trajectory = own_to_target.unwrap_or_else(|| buffer.entries()[entry].trajectory());
-    let lead = (own_to_target.is_none()
-        && uncovered_start_demo == UncoveredStartDemo::LedFromOwnStart)
-        .then_some(own)
-        .flatten()
-        .and_then(|own| led_from_own_start(buffer, &own, &trajectory));
+    let trajectory = buffer
+        .best_from_start(&episode.start)
+        .filter(|own| buffer.prefix(own).1.last().map(|s| s.embedding) == Some(target))
+        .unwrap_or_else(|| buffer.entries()[entry].trajectory());
+    let lead = lead_onto(
+        buffer,
+        uncovered_start_demo,
+        Some(&episode.start),
+        &trajectory,
+    );
     Some(Demonstration {
         mode: DemoMode::Imitate,
         trajectory,
@@ -229,8 +232,8 @@ pub fn follow(buffer: &TrajectoryBuffer, episode: &Episode, replay: Replay) -> O
     let trajectory = demonstration_of(buffer, episode, replay.uncovered_start_demo)?;
     let own_start = trajectory.lead.is_none()
         && buffer.best_from_start(&episode.start) == Some(trajectory.trajectory);
-    let demo = trajectory.embeddings(buffer);
-    let (_, demo_steps) = trajectory.path(buffer);
+    let (demo_start, demo_steps) = trajectory.path(buffer);
+    let demo = path_embeddings(demo_start, &demo_steps);
     let demo_last = demo.len().saturating_sub(1);
     let mut follower = DemoFollower::new(demo, &episode.start, rules);
     let mut reached_at_step = None;

@@ -1,10 +1,11 @@
 //! Alg. 3 (SampleDemo), its switch between exploration and imitation (Table 2's threshold or
 //! Appendix I's schedule), and the trajectory windows for Eq. 3's supervised loss.
 
-use crate::buffer::{StoredPrefix, TrajectoryBuffer};
+use crate::buffer::{StoredPrefix, TrajectoryBuffer, path_embeddings};
 use experiment::config::{BufferConfig, SwitchRule, UncoveredStartDemo};
 use protocol::{Demo, DemoMode, Embedding, FrameSequence, SitOut, SlWindow, Step};
 use rand::{Rng, RngExt};
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ops::Range;
 
@@ -117,6 +118,21 @@ pub fn led_from_own_start(
         })
 }
 
+/// The lead an imitation episode from `start` gets onto `trajectory` as `uncovered` says:
+/// where the trajectory is not the start's own best, that best's lead onto it.
+pub fn lead_onto(
+    buffer: &TrajectoryBuffer,
+    uncovered: UncoveredStartDemo,
+    start: Option<&Embedding>,
+    trajectory: &StoredPrefix,
+) -> Option<Lead> {
+    (uncovered == UncoveredStartDemo::LedFromOwnStart)
+        .then(|| start.and_then(|start| buffer.best_from_start(start)))
+        .flatten()
+        .filter(|own| own != trajectory)
+        .and_then(|own| led_from_own_start(buffer, &own, trajectory))
+}
+
 /// A demonstration as the buffer holds it: the trajectory Alg. 3 gave, led onto by the
 /// start's own steps where [`UncoveredStartDemo::LedFromOwnStart`] says so.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -139,23 +155,24 @@ impl Demonstration {
         }
     }
 
-    /// e_0 and the steps from it.
-    pub fn path(&self, buffer: &TrajectoryBuffer) -> (Embedding, Vec<Step>) {
-        let first = self.lead.map_or(self.trajectory, |lead| lead.own);
+    /// e_0 and the steps from it (the held trajectory's own, where nothing leads onto it).
+    pub fn path<'a>(&self, buffer: &'a TrajectoryBuffer) -> (Embedding, Cow<'a, [Step]>) {
+        let Some(lead) = self.lead else {
+            let (start, steps) = buffer.prefix(&self.trajectory);
+            return (start, Cow::Borrowed(steps));
+        };
         let steps = self
             .pieces()
             .into_iter()
             .flat_map(|(t, range)| buffer.prefix(&t).1[range].iter().copied())
             .collect();
-        (buffer.prefix(&first).0, steps)
+        (buffer.prefix(&lead.own).0, Cow::Owned(steps))
     }
 
     /// e_0 … e_|g|.
     pub fn embeddings(&self, buffer: &TrajectoryBuffer) -> Vec<Embedding> {
         let (start, steps) = self.path(buffer);
-        std::iter::once(start)
-            .chain(steps.iter().map(|s| s.embedding))
-            .collect()
+        path_embeddings(start, &steps)
     }
 
     /// o_t before steps `range` of the path, where they all come from one held episode that
@@ -260,11 +277,12 @@ fn sample_trajectory<R: Rng>(
             let i = sample_imitation(buffer, config.top_fraction, floor, rng)?;
             let start = start(rng);
             let trajectory = imitation_trajectory(buffer, i, start.as_ref());
-            let lead = (config.uncovered_start_demo == UncoveredStartDemo::LedFromOwnStart)
-                .then(|| start.and_then(|start| buffer.best_from_start(&start)))
-                .flatten()
-                .filter(|own| *own != trajectory)
-                .and_then(|own| led_from_own_start(buffer, &own, &trajectory));
+            let lead = lead_onto(
+                buffer,
+                config.uncovered_start_demo,
+                start.as_ref(),
+                &trajectory,
+            );
             (trajectory, lead)
         }
         _ => (
